@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import attrs
@@ -85,6 +86,10 @@ class Agent:
     detector: ConvergenceDetector
     exploration: EpsilonGreedy = attrs.field(factory=EpsilonGreedy)
     expansions: list[ExpansionEvent] = attrs.field(init=False, factory=list)
+    #: Called with every :class:`ExpansionEvent` as it happens (the runner's callbacks).
+    listeners: list[Callable[[ExpansionEvent], None]] = attrs.field(
+        init=False, factory=list, repr=False
+    )
     agent_steps: int = attrs.field(init=False, default=0)
     trial: int = attrs.field(init=False, default=0)
     step: int = attrs.field(init=False, default=0)
@@ -173,6 +178,11 @@ class Agent:
         self._action = action
         return action
 
+    def _record(self, event: ExpansionEvent) -> None:
+        self.expansions.append(event)
+        for listener in self.listeners:
+            listener(event)
+
     def _contract(self) -> None:
         learner = self.learner
         before = self.focus.n_keys
@@ -181,7 +191,7 @@ class Agent:
             return
         learner.coarsen(refinement)
         self.detector.reset()
-        self.expansions.append(
+        self._record(
             ExpansionEvent(
                 self.index,
                 self.trial,
@@ -205,7 +215,7 @@ class Agent:
             return None
         self.learner.refine(refinement)
         self.detector.reset()
-        self.expansions.append(
+        self._record(
             ExpansionEvent(
                 self.index,
                 self.trial,

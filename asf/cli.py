@@ -1,18 +1,21 @@
-"""The ``asf`` command line: ``asf run`` and ``asf reproduce``.
+"""The ``asf`` command line: ``asf run``, ``compare``, ``reproduce``, ``methods``, ``export``.
 
-Every learning and detector parameter of :class:`asf.experiments.Params` becomes an option
-``--name`` (underscores as hyphens), with its type, default and help taken from the class, so
-fields added to ``Params`` appear here by themselves. Bad input ends with exit status 2 and one
-line on stderr that says what is wrong and what is allowed; everything is checked before the
-first run, and outputs are written atomically, so a failed command leaves no output that looks
-valid. See ``docs/cli.md``.
+A method's parameters become options ``--name`` (underscores as hyphens) with their types,
+defaults and help taken from the components' own declarations (:mod:`asf.components`), so a
+user's method gets options the same way as the built-ins. ``asf run --method NAME --help``
+shows the options of that method only, and an option the chosen method does not use exits with
+status 2, naming the method's parameters. Bad input ends with exit status 2 and one line on
+stderr that says what is wrong and what is allowed; everything is checked before the first run,
+and outputs are written atomically. Ctrl-C stops cleanly: the runs that finished are written,
+marked partial, and the exit status is 130. See ``docs/cli.md``.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
-import inspect
+import json
+import logging
 import os
 import shlex
 import sys
@@ -23,20 +26,35 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-import attrs
-
 from asf._version import __version__
 from asf.envs import WORLDS, Layout
-from asf.experiments.methods import METHODS, Params
-from asf.experiments.parallel import STORAGES, RunSpec, available_cpus, make_results, prepare
+from asf.experiments.experiment import ExperimentError, experiment_toml, load_experiment
+from asf.experiments.methods import (
+    Method,
+    MethodParameter,
+    available_methods,
+    get_method,
+    method_parameter_names,
+)
+from asf.experiments.parallel import (
+    STORAGES,
+    RunsInterrupted,
+    RunSpec,
+    available_cpus,
+    make_results,
+    prepare,
+)
 from asf.experiments.parallel import run_many as _run_many
-from asf.experiments.results import write_results
+from asf.experiments.progress import Progress
+from asf.experiments.results import write_results, write_text_atomic
 from asf.experiments.summary import check_claims, config_stats
 
 __all__ = ["UsageError", "main"]
 
 #: Exit status for bad input (as argparse's).
 EXIT_USAGE = 2
+#: Exit status after Ctrl-C (128 + SIGINT).
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(Exception):
@@ -45,6 +63,10 @@ class UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line: ``prog: error: message (see prog --help)``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)  # --w must never mean --workers
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(
@@ -87,58 +109,6 @@ def _optional(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     return opt
 
 
-# --- options from Params ---------------------------------------------------------------------
-
-
-def _numpydoc_params(doc: str | None) -> dict[str, str]:
-    """``name -> description`` from the Parameters section of a numpydoc docstring."""
-    if not doc:
-        return {}
-    lines = inspect.cleandoc(doc).splitlines()
-    out: dict[str, str] = {}
-    try:
-        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Parameters") + 2
-    except StopIteration:
-        return {}
-    names: list[str] = []
-    desc: list[str] = []
-
-    def flush() -> None:
-        text = " ".join(desc).replace("``", "")
-        for n in names:
-            out[n] = f"{', '.join(names)}: {text}" if len(names) > 1 else text
-
-    for ln in lines[start:]:
-        if not ln.strip():
-            continue
-        if not ln.startswith(" "):
-            if set(ln.strip()) <= {"-"}:  # the next section's underline
-                break
-            flush()
-            head = ln.split(" : ")[0] if " : " in ln else ln
-            names = [n.strip() for n in head.split(",")]
-            desc = []
-        else:
-            desc.append(ln.strip())
-    flush()  # (a next section's heading, read as names before its underline, has no text)
-    return {k: v for k, v in out.items() if v}
-
-
-def _param_fields() -> list[tuple[attrs.Attribute[Any], Any, Any]]:
-    """``(field, type hint, default)`` of every init field of Params."""
-    try:
-        hints = typing.get_type_hints(Params)
-    except Exception:  # pragma: no cover - unresolvable annotations: fall back to defaults
-        hints = {}
-    defaults = Params()
-    out = []
-    for f in attrs.fields(Params):
-        if f.init:
-            default = getattr(defaults, f.name)
-            out.append((f, hints.get(f.name, type(default)), default))
-    return out
-
-
 def _parser_for(hint: Any, name: str) -> tuple[Callable[[str], Any] | None, list[Any] | None]:
     """The argparse ``type`` and ``choices`` for a field of type ``hint``."""
     origin = typing.get_origin(hint)
@@ -157,47 +127,87 @@ def _parser_for(hint: Any, name: str) -> tuple[Callable[[str], Any] | None, list
     return str, None
 
 
-def _add_param_options(parser: argparse.ArgumentParser) -> None:
-    group = parser.add_argument_group(
-        "learning and detector parameters (defaults: the paper's, section 4.1)"
-    )
-    docs = _numpydoc_params(Params.__doc__)
-    for f, hint, default in _param_fields():
-        flags = [f"--{f.name.replace('_', '-')}"]
-        if "_" in f.name:
-            flags.append(f"--{f.name}")
-        text = f.metadata.get("help") or docs.get(f.name, "")
-        help_text = (text + " " if text else "") + f"(default: {default!r})"
-        help_text = help_text.replace("%", "%%")
+# --- method parameters as options -------------------------------------------------------------
+
+
+def _flag(name: str) -> str:
+    return f"--{name.replace('_', '-')}"
+
+
+def _add_param_options(
+    parser: argparse.ArgumentParser, methods: Sequence[Method], title: str
+) -> list[MethodParameter]:
+    """Options for the parameters of ``methods`` (their union, first declaration wins)."""
+    group = parser.add_argument_group(title)
+    seen: dict[str, MethodParameter] = {}
+    for m in methods:
+        for mp in m.parameters():
+            seen.setdefault(mp.name, mp)
+    for mp in seen.values():
+        users = [m.name for m in methods if any(p.name == mp.name for p in m.parameters())]
+        flags = [_flag(mp.name)]
+        if "_" in mp.name:
+            flags.append(f"--{mp.name}")
+        defaults = {repr(m.resolve()[mp.name]) for m in methods if m.name in users}
+        default = " / ".join(sorted(defaults))
+        whose = f"; {', '.join(users)}" if len(methods) > 1 and len(users) < len(methods) else ""
+        help_text = f"{mp.help} ({mp.role}{whose}; default: {default})".replace("%", "%%")
+        hint = mp.type
         if hint is bool:
             group.add_argument(
                 *flags,
-                dest=f.name,
+                dest=f"p_{mp.name}",
                 action=argparse.BooleanOptionalAction,
                 default=None,
                 help=help_text,
             )
             continue
-        parse, choices = _parser_for(hint, f.name)
+        parse, choices = _parser_for(hint, mp.name)
+        if mp.parameter.choices is not None:
+            choices = list(mp.parameter.choices)
         group.add_argument(
             *flags,
-            dest=f.name,
+            dest=f"p_{mp.name}",
             type=parse or str,
             choices=choices,
             default=None,
-            metavar=f.name.upper() if choices is None else None,
+            metavar=mp.name.upper() if choices is None else None,
             help=help_text,
         )
+    return list(seen.values())
 
 
-def _params(args: argparse.Namespace) -> Params:
-    given = {f.name: getattr(args, f.name) for f, _h, _d in _param_fields()}
-    given = {k: v for k, v in given.items() if v is not None}
-    try:
-        return Params(**given)
-    except (ValueError, TypeError) as exc:
-        names = ", ".join(f"--{k.replace('_', '-')}" for k in given) or "defaults"
-        raise UsageError(f"invalid parameter ({names}): {_one_line(exc)}") from None
+def _given_params(args: argparse.Namespace) -> dict[str, Any]:
+    return {k[2:]: v for k, v in vars(args).items() if k.startswith("p_") and v is not None}
+
+
+def _for_method(method: Method, given: dict[str, Any]) -> dict[str, Any]:
+    names = {mp.name for mp in method.parameters()}
+    return {k: v for k, v in given.items() if k in names}
+
+
+def _reject_unused(
+    extras: Sequence[str], methods: Sequence[Method], parser: argparse.ArgumentParser
+) -> None:
+    """Leftover options: a parameter of another method gets a line naming these methods'."""
+    if not extras:
+        return
+    known = method_parameter_names()
+    for token in extras:
+        if not token.startswith("--"):
+            continue
+        name = token[2:].split("=", 1)[0].replace("-", "_")
+        if name.startswith("no_") and name[3:] in known:
+            name = name[3:]
+        if name in known:
+            names = sorted({mp.name for m in methods for mp in m.parameters()})
+            which = ", ".join(m.name for m in methods)
+            listed = ", ".join(_flag(n) for n in names) or "none"
+            raise UsageError(
+                f"{token.split('=', 1)[0]} is not a parameter of method {which}; its "
+                f"parameters: {listed}"
+            )
+    parser.error(f"unrecognized arguments: {' '.join(extras)}")
 
 
 # --- shared options --------------------------------------------------------------------------
@@ -207,19 +217,19 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument(
         "--runs",
         type=_int_type("runs", 1),
-        default=25,
+        default=None,
         help="independent runs per configuration (default: 25)",
     )
     p.add_argument(
         "--trials",
         type=_int_type("trials", 1),
-        default=100,
+        default=None,
         help="learning trials per run (default: 100)",
     )
     p.add_argument(
         "--seed",
         type=_int_type("seed", 0),
-        default=0,
+        default=None,
         help="base seed; run r uses a seed derived from it and r (default: 0)",
     )
     p.add_argument(
@@ -236,25 +246,41 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
         "--max-steps",
         dest="max_steps",
         type=_int_type("max-steps", 1),
-        default=1000,
+        default=None,
         help="step cap of a learning trial (default: 1000)",
     )
     p.add_argument(
         "--greedy-cap",
         dest="greedy_cap",
         type=_int_type("greedy-cap", 1),
-        default=100,
+        default=None,
         help="step cap of the final greedy trial (ε = 0, learning off) after the last "
-        "trial; greedy_steps is null if the agents do not all finish within it "
-        "(default: 100)",
+        "trial; it succeeds if every agent reaches its goal within it (default: 100)",
     )
     p.add_argument(
-        "--storage", choices=STORAGES, default="dense", help="Q-table backend (default: dense)"
+        "--storage", choices=STORAGES, default=None, help="Q-table backend (default: dense)"
+    )
+    p.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="no progress bar (it is shown only when stderr is a terminal anyway)",
     )
 
 
-def _add_world_options(p: argparse.ArgumentParser) -> None:
-    where = p.add_mutually_exclusive_group(required=True)
+def _env_kwarg(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with KEY a name, got {text!r}")
+    try:
+        parsed = json.loads(value)
+    except json.JSONDecodeError:
+        parsed = value
+    return key, parsed
+
+
+def _add_world_options(p: argparse.ArgumentParser, *, required: bool = False) -> None:
+    where = p.add_mutually_exclusive_group(required=required)
     where.add_argument(
         "--world",
         metavar="NAME",
@@ -267,73 +293,214 @@ def _add_world_options(p: argparse.ArgumentParser) -> None:
         help="an ASCII layout file: '.' free, '#' obstacle, digits 0-9 agents' "
         "starts, letters a-j their goals",
     )
+    where.add_argument(
+        "--env",
+        metavar="MODULE:FACTORY",
+        help="a callable returning an asf MultiAgentEnv or a PettingZoo ParallelEnv "
+        "(the current folder is importable)",
+    )
+    p.add_argument(
+        "--env-arg",
+        dest="env_args",
+        metavar="KEY=VALUE",
+        type=_env_kwarg,
+        action="append",
+        default=[],
+        help="a keyword argument of --env's factory (VALUE read as JSON, else as text); repeat",
+    )
 
 
-def _parser() -> argparse.ArgumentParser:
+_RUN_DEFAULTS = {
+    "n_runs": 25,
+    "n_trials": 100,
+    "seed": 0,
+    "max_steps": 1000,
+    "greedy_cap": 100,
+    "storage": "dense",
+}
+
+
+def _run_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "n_runs": args.runs,
+        "n_trials": args.trials,
+        "seed": args.seed,
+        "max_steps": args.max_steps,
+        "greedy_cap": args.greedy_cap,
+        "storage": args.storage,
+    }
+
+
+def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
+    given = {k: v for k, v in _run_overrides(args).items() if v is not None}
+    return {**_RUN_DEFAULTS, **given}
+
+
+def _parser(command: str | None = None, methods: Sequence[Method] = ()) -> argparse.ArgumentParser:
     p = _Parser(
         prog="asf",
         description="Multi-agent Q(λ) learning with adaptive state focus (Buşoniu, De Schutter "
-        "& Babuška, 2005): run the paper's methods and reproduce its experiments.",
+        "& Babuška, 2005): run methods on worlds, compare them, reproduce the paper.",
     )
     p.add_argument("--version", action="version", version=f"asf {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="{run,reproduce,compare}")
+    sub = p.add_subparsers(
+        dest="command", required=True, metavar="{run,compare,reproduce,methods,export}"
+    )
+    note = (
+        "A method's own parameters are listed with --method NAME --help; asf methods lists "
+        "every method."
+    )
 
     run = sub.add_parser(
         "run",
-        help="run one method on one world and write DIR/results.json",
-        description="Run one method on one world (or layout file), several runs with derived "
-        "seeds, and write DIR/results.json (format: docs/results-format.md).",
+        help="run one method (or an experiment file's methods) and write results.json",
+        description="Run a method on an environment, several runs with derived seeds, and "
+        "write DIR/results.json (format: docs/results-format.md) and DIR/experiment.toml, "
+        "which repeats the runs. With an experiment file, its methods each write "
+        "results-<method>.json. " + note,
     )
+    run.add_argument("experiment", nargs="?", metavar="EXPERIMENT.toml", help="experiment file")
     _add_world_options(run)
     run.add_argument(
         "--method",
-        choices=list(METHODS),
-        required=True,
-        help="; ".join(f"{k}: {v}" for k, v in METHODS.items()).replace("%", "%%"),
+        metavar="NAME",
+        help="a registered method (asf methods lists them) or package.module:name of a Method",
     )
     run.add_argument(
         "--record-signals",
         dest="record_signals",
         action="store_true",
+        default=None,
         help="store every agent's ΔQ detector signals in the results "
         "(baselines get ASF's detector as an observer; runs are unchanged)",
     )
-    _add_run_options(run, "results/<world>-<method>")
-    _add_param_options(run)
+    _add_run_options(run, "results/<env>-<method>")
+
+    cmp_ = sub.add_parser(
+        "compare",
+        help="several methods on one environment: results-<method>.json, compare.png, compare.md",
+        description="Run several methods on one environment with the same seeds and write "
+        "results-<method>.json, a figure (compare.png) and a table with steps, returns, "
+        "expansions and Q entries side by side (compare.md) into DIR. Needs matplotlib. " + note,
+    )
+    cmp_.add_argument("experiment", nargs="?", metavar="EXPERIMENT.toml", help="experiment file")
+    _add_world_options(cmp_)
+    cmp_.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        metavar="METHOD",
+        help="methods to compare: registered names or package.module:name (default: asf "
+        "region agentwise)",
+    )
+    cmp_.add_argument(
+        "--format",
+        default="png",
+        metavar="FMT[,FMT]",
+        help="figure formats, among png, svg, pdf (default: png)",
+    )
+    _add_run_options(cmp_, "results/compare-<env>")
 
     rep = sub.add_parser(
         "reproduce",
         help="the paper's worlds × methods: results files, figure1.png, figure3.png, summary.md",
         description="Run the three paper worlds (a, b, c) × the three methods (single, full, "
         "asf) and write results-<world>-<method>.json, figure1.png, figure3.png and summary.md "
-        "into DIR. Needs matplotlib (pip install 'asf-marl[plot]').",
+        "into DIR. Needs matplotlib (the plot extra).",
+    )
+    rep.add_argument(
+        "--format",
+        default="png",
+        metavar="FMT[,FMT]",
+        help="figure formats, among png, svg, pdf (default: png)",
     )
     _add_run_options(rep, "results/reproduce")
-    _add_param_options(rep)
 
-    cmp_ = sub.add_parser(
-        "compare",
-        help="several methods on one world: results-<method>.json, compare.png, compare.md",
-        description="Run several methods on one world (or layout file) with the same seeds and "
-        "write results-<method>.json, a figure (compare.png) and a table with steps, expansions "
-        "and Q entries side by side (compare.md) into DIR. Needs matplotlib.",
+    met = sub.add_parser(
+        "methods",
+        help="list every method with its components and parameters",
+        description="List the registered methods (built-in and from the asf.methods entry "
+        "points), or the given ones (names or package.module:name), with their components, "
+        "parameters and defaults.",
     )
-    _add_world_options(cmp_)
-    cmp_.add_argument(
-        "--methods",
-        nargs="+",
-        choices=list(METHODS),
-        default=["asf", "region", "agentwise"],
-        metavar="METHOD",
-        help="methods to compare, among: " + ", ".join(METHODS) + " (default: asf region "
-        "agentwise)",
+    met.add_argument("names", nargs="*", metavar="METHOD")
+
+    exp = sub.add_parser(
+        "export",
+        help="results files as one tidy CSV (one row per run × trial)",
+        description="Write the runs of a results file, or of every results file in a folder, "
+        "as one CSV table: one row per run × trial with method, run, seed, trial, steps, "
+        "return and more (asf.experiments.load gives the same table). Needs pandas.",
     )
-    _add_run_options(cmp_, "results/compare-<world>")
-    _add_param_options(cmp_)
+    exp.add_argument("path", metavar="PATH", help="a results file or a folder of them")
+    exp.add_argument("--csv", metavar="FILE", required=True, help="the CSV file to write")
+
+    if command == "reproduce":
+        _add_param_options(rep, methods, "parameters of single, full and asf")
+    elif command == "run" and methods:
+        names = ", ".join(m.name for m in methods)
+        _add_param_options(run, methods, f"parameters of method {names}")
+    elif command == "compare" and methods:
+        _add_param_options(cmp_, methods, "parameters of the methods compared")
     return p
 
 
 # --- helpers ---------------------------------------------------------------------------------
+
+
+def _methods_named(names: Sequence[str]) -> list[Method]:
+    out = []
+    for n in names:
+        try:
+            out.append(get_method(n))
+        except (ValueError, TypeError) as exc:
+            raise UsageError(_one_line(exc)) from None
+    return out
+
+
+def _stage1(argv: Sequence[str]) -> tuple[str | None, list[Method], Any]:
+    """Which subcommand, which methods, which experiment file (before the full parse)."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command not in ("run", "compare", "reproduce"):
+        return command, [], None
+    every = [m for m, _src in available_methods().values()]
+    known, unknown = _parser(command, every).parse_known_args(
+        [a for a in argv if a not in ("-h", "--help")]
+    )
+    experiment = None
+    path = known.experiment
+    if command == "reproduce":
+        return command, _methods_named(["single", "full", "asf"]), None
+    if path is not None:
+        if not path.endswith(".toml") and not Path(path).is_file():
+            if any(u.startswith("-") for u in unknown):
+                raise UsageError(f"unrecognized arguments: {' '.join([*unknown, path])}")
+            raise UsageError(f"{path!r} is not an experiment file (EXPERIMENT.toml)")
+        try:
+            experiment = load_experiment(path)
+        except FileNotFoundError:
+            raise UsageError(f"experiment file {path!r} does not exist") from None
+        except (ExperimentError, OSError) as exc:
+            raise UsageError(_one_line(exc)) from None
+        names = [m for m, _p in experiment.methods]
+    elif command == "run":
+        names = [known.method] if known.method else []
+    else:
+        names = known.methods or ["asf", "region", "agentwise"]
+    return command, _methods_named(names), experiment
+
+
+def _formats(text: str) -> list[str]:
+    from asf.experiments.plots import FORMATS
+
+    fmts = [f.strip().lower() for f in text.split(",") if f.strip()]
+    bad = [f for f in fmts if f not in FORMATS]
+    if not fmts or bad:
+        raise UsageError(
+            f"--format: unknown format {', '.join(bad) or repr(text)}; allowed: "
+            f"{', '.join(FORMATS)} (comma-separated)"
+        )
+    return list(dict.fromkeys(fmts))
 
 
 def _read_layout(path: str) -> str:
@@ -374,6 +541,10 @@ def _checked(build: Callable[[], Any], what: str) -> Any:
         raise UsageError(f"{what}: {_one_line(exc)}") from None
 
 
+def _workers(args: argparse.Namespace) -> int:
+    return int(args.workers) if args.workers is not None else available_cpus()
+
+
 def _cpu_seconds() -> float:
     """CPU time of this process and of its finished children (the worker processes)."""
     try:
@@ -387,112 +558,283 @@ def _cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def _workers(args: argparse.Namespace) -> int:
-    return int(args.workers) if args.workers is not None else available_cpus()
+def _where(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
+    """The environment arguments of a RunSpec and a short name."""
+    if args.env_args and args.env is None:
+        raise UsageError("--env-arg is an argument of --env's factory; give --env too")
+    if args.layout is not None:
+        layout = _read_layout(args.layout)
+        return {"layout": layout, "layout_file": args.layout}, Path(args.layout).stem
+    if args.env is not None:
+        kwargs = dict(args.env_args)
+        return {"env_factory": args.env, "env_kwargs": kwargs}, args.env.rpartition(":")[2]
+    if args.world is not None:
+        return {"world": args.world}, args.world
+    raise UsageError("give an environment: --world NAME, --layout FILE or --env MODULE:FACTORY")
 
 
-def _spec_kwargs(args: argparse.Namespace, params: Params) -> dict[str, Any]:
-    return {
-        "params": params,
-        "n_runs": args.runs,
-        "n_trials": args.trials,
-        "seed": args.seed,
-        "max_steps": args.max_steps,
-        "greedy_cap": args.greedy_cap,
-        "storage": args.storage,
-    }
+def _specs(
+    args: argparse.Namespace, methods: Sequence[Method], experiment: Any, names: Sequence[str]
+) -> tuple[list[RunSpec], str]:
+    """The RunSpecs of a run or compare command, and the environment's short name."""
+    given = _given_params(args)
+    extra: dict[str, Any] = {}
+    if getattr(args, "record_signals", None):
+        extra["record_signals"] = True
+    if experiment is not None:
+        if args.world or args.layout or args.env:
+            raise UsageError(
+                "the experiment file names the environment; drop --world/--layout/--env"
+            )
+        specs = _checked(
+            lambda: experiment.specs(**_run_overrides(args), **extra), "invalid configuration"
+        )
+        specs = [
+            _checked(
+                functools.partial(_evolve, s, params={**s.params, **_for_method(m, given)}),
+                "invalid configuration",
+            )
+            for s, m in zip(specs, methods, strict=True)
+        ]
+        return specs, specs[0].env_name
+    where, name = _where(args)
+    settings = {**_run_settings(args), **extra}
+    specs = [
+        _checked(
+            functools.partial(RunSpec, method=n, params=_for_method(m, given), **where, **settings),
+            f"invalid configuration ({n})",
+        )
+        for n, m in zip(names, methods, strict=True)
+    ]
+    return specs, name
+
+
+def _evolve(spec: RunSpec, **changes: Any) -> RunSpec:
+    import attrs
+
+    return attrs.evolve(spec, **changes)
+
+
+def _prepare_all(specs: Sequence[RunSpec]) -> None:
+    for spec in specs:
+        _checked(functools.partial(prepare, spec), f"invalid configuration ({spec.method_name})")
+
+
+def _progress(args: argparse.Namespace, specs: Sequence[RunSpec], desc: str) -> Progress:
+    total = sum(s.n_runs for s in specs)
+    return Progress(total, desc=desc, enabled=False if args.quiet else None)
+
+
+def _write_interrupted(
+    out: Path, specs: Sequence[RunSpec], stop: RunsInterrupted, names: Callable[[RunSpec], str]
+) -> list[Path]:
+    written = []
+    out.mkdir(parents=True, exist_ok=True)
+    for spec, recs in zip(specs, stop.records, strict=True):
+        if recs:
+            res = make_results(spec, recs, partial=len(recs) != spec.n_runs)
+            written.append(write_results(out / names(spec), res))
+    return written
+
+
+def _interrupted(prog: str, written: Sequence[Path], stop: RunsInterrupted) -> int:
+    done = sum(len(r) for r in stop.records)
+    where = ", ".join(str(p) for p in written) or "nothing"
+    print(
+        f"{prog}: interrupted; {done} finished run(s) written ({where}); files of "
+        'configurations not finished are marked "partial": true',
+        file=sys.stderr,
+    )
+    return EXIT_INTERRUPTED
+
+
+def _report(res: Any, greedy_cap: int) -> list[str]:
+    st = config_stats(res)
+    first = [r.steps_per_trial[0] for r in res.runs]
+    lines = [
+        f"steps per trial (mean over runs): trial 1 {sum(first) / len(first):.1f}, last "
+        f"{st.last_n} trials {st.last_mean:.2f}; total over all trials {st.total_mean:.0f}"
+    ]
+    rets = [r.returns_per_trial for r in res.runs if r.returns_per_trial]
+    if rets:
+
+        def team(run: Any, t: int) -> float:
+            return float(sum(run[t]))
+
+        k = st.last_n
+        r1 = sum(team(r, 0) for r in rets) / len(rets)
+        rl = sum(sum(team(r, t) for t in range(-k, 0)) / k for r in rets) / len(rets)
+        lines.append(
+            f"return per trial (sum over agents, mean over runs): trial 1 {r1:.1f}, "
+            f"last {k} trials {rl:.1f}"
+        )
+    if st.n_expanded:
+        lines.append(
+            f"expanded in {st.n_expanded}/{st.n_runs} runs; first expansion: median trial "
+            f"{st.median_first:g}, range {min(st.first_expansions)}–{max(st.first_expansions)}"
+        )
+    else:
+        lines.append(f"expanded in 0/{st.n_runs} runs")
+    lines.append(
+        f"greedy trial: every agent reached its goal within {greedy_cap} steps in "
+        f"{st.greedy_successes}/{st.n_runs} runs"
+    )
+    before = "/".join(str(q) for q in sorted(set(st.q_before)))
+    lines.append(f"Q-table entries per agent: {before} before, {st.q_after:.0f} at the end (mean)")
+    return lines
 
 
 # --- subcommands -----------------------------------------------------------------------------
 
 
-def _where(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
-    """The world arguments of a RunSpec and a short name, from --world or --layout."""
-    if args.layout is not None:
-        layout = _read_layout(args.layout)
-        return {"layout": layout, "layout_file": args.layout}, Path(args.layout).stem
-    return {"world": args.world}, args.world
-
-
-def _cmd_run(args: argparse.Namespace) -> int:
-    params = _params(args)
-    where, name = _where(args)
-    spec = _checked(
-        lambda: RunSpec(
-            method=args.method,
-            record_signals=args.record_signals,
-            **where,
-            **_spec_kwargs(args, params),
-        ),
-        "invalid configuration",
-    )
-    _checked(lambda: prepare(spec), "invalid configuration")
-    out = Path(args.out if args.out is not None else f"results/{name}-{args.method}")
+def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -> int:
+    if experiment is None and args.method is None:
+        raise UsageError("give --method NAME (asf methods lists them) or an experiment file")
+    names = [m for m, _p in experiment.methods] if experiment is not None else [args.method]
+    specs, name = _specs(args, methods, experiment, names)
+    _prepare_all(specs)
+    label = specs[0].method_name if len(specs) == 1 else "methods"
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+    out = Path(args.out if args.out is not None else f"results/{name}-{safe}")
     _check_out(out)
     workers = _workers(args)
+    one = len(specs) == 1
+
+    def file_name(spec: RunSpec) -> str:
+        from asf.experiments.compare import result_file_name
+
+        return "results.json" if one else result_file_name(spec.method_name)
+
+    first = specs[0]
+    print(
+        f"asf run: {name}, method {', '.join(s.method_name for s in specs)}, {first.n_runs} "
+        f"runs × {first.n_trials} trials, seed {first.seed}, {workers} worker(s)"
+    )
     start = time.perf_counter()
-    records = _run_many([spec], workers)[0]
-    res = make_results(spec, records)
+    progress = _progress(args, specs, "asf run")
+    try:
+        with progress:
+            records = _run_many(specs, workers, on_run=lambda _i, _r: progress.update())
+    except RunsInterrupted as stop:
+        return _interrupted("asf run", _write_interrupted(out, specs, stop, file_name), stop)
+    results = [make_results(s, r) for s, r in zip(specs, records, strict=True)]
     try:
         out.mkdir(parents=True, exist_ok=True)
-        path = write_results(out / "results.json", res)
+        paths = [write_results(out / file_name(s), r) for s, r in zip(specs, results, strict=True)]
+        paths.append(write_text_atomic(out / "experiment.toml", experiment_toml(specs)))
     except OSError as exc:
         raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
     elapsed = time.perf_counter() - start
-    st = config_stats(res)
-    first = [r.steps_per_trial[0] for r in res.runs]
-    src = f"world {args.world}" if args.world else f"layout {args.layout}"
-    print(
-        f"asf run: {src}, method {args.method}, {st.n_runs} runs × {st.n_trials} trials, "
-        f"seed {args.seed}, {workers} worker(s)"
-    )
-    print(res.layout)
-    print(
-        f"steps per trial (mean over runs): trial 1 {sum(first) / len(first):.1f}, last "
-        f"{st.last_n} trials {st.last_mean:.2f}; total over all trials {st.total_mean:.0f}"
-    )
-    if st.n_expanded:
-        print(
-            f"expanded in {st.n_expanded}/{st.n_runs} runs; first expansion: median trial "
-            f"{st.median_first:g}, range {min(st.first_expansions)}–{max(st.first_expansions)}"
-        )
-    else:
-        print(f"expanded in 0/{st.n_runs} runs")
-    print(
-        f"greedy trial finished within {args.greedy_cap} steps in "
-        f"{st.greedy_successes}/{st.n_runs} runs"
-    )
-    before = "/".join(str(q) for q in sorted(set(st.q_before)))
-    print(f"Q-table entries per agent: {before} before, {st.q_after:.0f} at the end (mean)")
-    print(f"wrote {path} ({elapsed:.1f} s)")
+    if results[0].layout:
+        print(results[0].layout)
+    for spec, res in zip(specs, results, strict=True):
+        if not one:
+            print(f"method {spec.method_name}:")
+        for line in _report(res, spec.greedy_cap):
+            print(("  " if not one else "") + line)
+    print(f"wrote {', '.join(str(p) for p in paths)} ({elapsed:.1f} s)")
     return 0
 
 
-def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
+def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: Any) -> int:
+    from asf.experiments import plots
+    from asf.experiments.compare import compare_methods, result_file_name
+
+    try:
+        plots.require_matplotlib()
+    except plots.PlotDependencyError as exc:
+        raise UsageError(str(exc)) from None
+    formats = _formats(args.format)
+    if experiment is not None:
+        names = [m for m, _p in experiment.methods]
+    else:
+        names = list(dict.fromkeys(args.methods or ["asf", "region", "agentwise"]))
+        methods = _methods_named(names)
+    specs, name = _specs(args, methods, experiment, names)
+    if len({s.method_name for s in specs}) != len(specs):
+        raise UsageError("each method can be compared once")
+    _prepare_all(specs)
+    out = Path(args.out if args.out is not None else f"results/compare-{name}")
+    _check_out(out)
+    workers = _workers(args)
+    first = specs[0]
+    print(
+        f"asf compare: {name}, methods {', '.join(names)}; {first.n_runs} runs × "
+        f"{first.n_trials} trials, seed {first.seed}, {workers} worker(s)"
+    )
+    start = time.perf_counter()
+    progress = _progress(args, specs, "asf compare")
+    try:
+        with progress:
+            done = compare_methods(
+                out,
+                specs,
+                name=name,
+                workers=workers,
+                on_run=lambda _i, _r: progress.update(),
+                formats=formats,
+            )
+    except RunsInterrupted as stop:
+        written = sorted(out.glob("results-*.json")) if out.is_dir() else []
+        del result_file_name
+        return _interrupted("asf compare", written, stop)
+    except OSError as exc:
+        raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
+    write_text_atomic(out / "experiment.toml", experiment_toml(specs))
+    for m, res in done["results"].items():
+        st = config_stats(res)
+        print(
+            f"  {m:<17} expanded {st.n_expanded}/{st.n_runs}, last {st.last_n} trials "
+            f"{st.last_mean:.2f} steps, total {st.total_mean:.0f}, greedy "
+            f"{st.greedy_successes}/{st.n_runs}, Q entries per agent {st.q_after:.0f}"
+        )
+    files = [*done["files"], out / "experiment.toml"]
+    print(f"wrote {len(files)} files to {out}/: {', '.join(f.name for f in files)}")
+    print(f"elapsed: {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequence[str]) -> int:
     from asf.experiments import plots, reproduce
 
     try:
         plots.require_matplotlib()
     except plots.PlotDependencyError as exc:
         raise UsageError(str(exc)) from None
-    params = _params(args)
+    formats = _formats(args.format)
+    given = _given_params(args)
+    settings = _run_settings(args)
     specs = _checked(
-        lambda: reproduce.reproduce_specs(**_spec_kwargs(args, params)),
+        lambda: [
+            _evolve(s, params=_for_method(get_method(s.method_name), given))
+            for s in reproduce.reproduce_specs(**settings)
+        ],
         "invalid configuration",
     )
-    for spec in specs:
-        _checked(functools.partial(prepare, spec), "invalid configuration")
+    _prepare_all(specs)
     out = Path(args.out if args.out is not None else "results/reproduce")
     _check_out(out)
     workers = _workers(args)
     print(
-        f"asf reproduce: worlds a, b, c × methods single, full, asf; {args.runs} runs × "
-        f"{args.trials} trials, seed {args.seed}, {workers} worker(s)"
+        f"asf reproduce: worlds a, b, c × methods single, full, asf; {settings['n_runs']} runs × "
+        f"{settings['n_trials']} trials, seed {settings['seed']}, {workers} worker(s)"
     )
     start, cpu0 = time.perf_counter(), _cpu_seconds()
     command = shlex.join(["asf", "reproduce", *argv])
+    progress = _progress(args, specs, "asf reproduce")
     try:
-        done = reproduce.reproduce_paper(out, specs, workers=workers, command=command)
+        with progress:
+            done = reproduce.reproduce_paper(
+                out,
+                specs,
+                workers=workers,
+                command=command,
+                on_run=lambda _i, _r: progress.update(),
+                formats=formats,
+            )
+    except RunsInterrupted as stop:
+        written = sorted(out.glob("results-*.json")) if out.is_dir() else []
+        return _interrupted("asf reproduce", written, stop)
     except OSError as exc:
         raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
     elapsed = time.perf_counter() - start
@@ -506,72 +848,103 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     return 0
 
 
-def _cmd_compare(args: argparse.Namespace) -> int:
-    from asf.experiments import plots
-    from asf.experiments.compare import compare_methods
+def methods_text(names: Sequence[str] = ()) -> str:
+    """What ``asf methods`` prints: every method, its components and its parameters."""
+    if names:
+        listing = [(get_method(n), "module path" if ":" in n else "") for n in names]
+    else:
+        listing = list(available_methods().values())
+    lines = []
+    for m, source in listing:
+        lines.append(f"{m.name}  ({source})" if source else m.name)
+        if m.description:
+            lines.append(f"    {m.description}")
+        params = {mp.name: mp for mp in m.parameters()}
+        resolved = m.resolve()
+        for role, comp in m.components().items():
+            from asf.experiments.methods import class_path
+
+            fixed = ", ".join(f"{k}={_shown(v)}" for k, v in comp.fixed.items())
+            lines.append(
+                f"    {role:<11} {class_path(comp.cls)}" + (f"  [fixed: {fixed}]" if fixed else "")
+            )
+            for name, p, _d in comp.exposed():
+                mp = params[name]
+                option = f"--{name.replace('_', '-')} {_shown(resolved[name])}"
+                lines.append(f"        {option:<26} {mp.help}")
+                del p
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, type):
+        return value.__name__
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def _cmd_methods(args: argparse.Namespace) -> int:
+    try:
+        text = methods_text(args.names)
+    except (ValueError, TypeError) as exc:
+        raise UsageError(_one_line(exc)) from None
+    sys.stdout.write(text)
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from asf.experiments.tidy import export_csv
 
     try:
-        plots.require_matplotlib()
-    except plots.PlotDependencyError as exc:
-        raise UsageError(str(exc)) from None
-    params = _params(args)
-    where, name = _where(args)
-    methods = list(dict.fromkeys(args.methods))
-    specs = [
-        _checked(
-            functools.partial(RunSpec, method=m, **where, **_spec_kwargs(args, params)),
-            "invalid configuration",
-        )
-        for m in methods
-    ]
-    for spec in specs:
-        _checked(functools.partial(prepare, spec), f"invalid configuration ({spec.method})")
-    out = Path(args.out if args.out is not None else f"results/compare-{name}")
-    _check_out(out)
-    workers = _workers(args)
-    print(
-        f"asf compare: {name}, methods {', '.join(methods)}; {args.runs} runs × {args.trials} "
-        f"trials, seed {args.seed}, {workers} worker(s)"
-    )
-    start = time.perf_counter()
-    try:
-        done = compare_methods(out, specs, name=name, workers=workers)
-    except OSError as exc:
-        raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
-    for m, res in done["results"].items():
-        st = config_stats(res)
-        print(
-            f"  {m:<17} expanded {st.n_expanded}/{st.n_runs}, last {st.last_n} trials "
-            f"{st.last_mean:.2f} steps, total {st.total_mean:.0f}, greedy "
-            f"{st.greedy_successes}/{st.n_runs}, Q entries per agent {st.q_after:.0f}"
-        )
-    files = done["files"]
-    print(f"wrote {len(files)} files to {out}/: {', '.join(f.name for f in files)}")
-    print(f"elapsed: {time.perf_counter() - start:.1f} s")
+        path = export_csv(args.path, args.csv)
+    except ImportError as exc:
+        raise UsageError(_one_line(exc)) from None
+    except (ValueError, OSError) as exc:
+        raise UsageError(_one_line(exc)) from None
+    print(f"wrote {path}")
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``asf`` console script; returns the exit status.
 
-    Bad input prints one line on stderr and returns 2 (argparse's own errors exit with 2).
+    Bad input prints one line on stderr and returns 2 (argparse's own errors exit with 2);
+    Ctrl-C returns 130 after writing the runs that finished.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = _parser()
-    args = parser.parse_args(argv)
+    logging.getLogger("asf").addHandler(logging.NullHandler())
+    try:
+        command, methods, experiment = _stage1(argv)
+    except UsageError as exc:
+        cmd = next((a for a in argv if not a.startswith("-")), "")
+        print(f"asf {cmd}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    parser = _parser(command, methods)
+    args, extras = parser.parse_known_args(argv)
     prog = f"asf {args.command}"
     try:
+        if extras:
+            sub = next(
+                a
+                for a in parser._subparsers._group_actions  # type: ignore[union-attr]
+                if isinstance(a, argparse._SubParsersAction)
+            ).choices[args.command]
+            _reject_unused(extras, methods, sub)
         if args.command == "run":
-            return _cmd_run(args)
+            return _cmd_run(args, methods, experiment)
         if args.command == "compare":
-            return _cmd_compare(args)
-        return _cmd_reproduce(args, argv[1:])
+            return _cmd_compare(args, methods, experiment)
+        if args.command == "methods":
+            return _cmd_methods(args)
+        if args.command == "export":
+            return _cmd_export(args)
+        return _cmd_reproduce(args, methods, argv[1:])
     except UsageError as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted; no output written", file=sys.stderr)
-        return 130
+        print(f"{prog}: interrupted before any run finished; no output written", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import attrs
 
 from asf._validate import in_closed, one_of
+from asf.components import BuildContext, param
 from asf.rng import UniformStream
 
 __all__ = ["EpsilonGreedy"]
@@ -40,11 +42,23 @@ class EpsilonGreedy:
     True
     """
 
-    epsilon0: float = attrs.field(default=0.3, validator=in_closed("epsilon0", 0.0, 1.0))
-    schedule: str = attrs.field(
-        default="paper", validator=one_of("schedule", ("paper", "constant"))
+    epsilon0: float = param(
+        0.3,
+        validator=in_closed("epsilon0", 0.0, 1.0),
+        help="initial exploration probability ε0, in [0, 1]",
+    )
+    schedule: str = param(
+        "paper",
+        validator=one_of("schedule", ("paper", "constant")),
+        choices=("paper", "constant"),
+        help="ε schedule: paper (ε0/N in trial N) or constant",
     )
     epsilon: float = attrs.field(init=False)
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, **params: Any) -> EpsilonGreedy:
+        """Exploration of ``ctx.agent`` for a method: ``cls(**params)``."""
+        return cls(**params)
 
     def __attrs_post_init__(self) -> None:
         self.epsilon = self.epsilon0

@@ -19,6 +19,12 @@ or one test per named check::
     def test_my_focus(check):
         check(lambda agent, sizes: MyFocus(agent, sizes))
 
+A focus written for one world (say, one whose constructor needs the state sizes of a particular
+grid) is checked on that world by passing its sizes; every check then builds its foci on exactly
+those::
+
+    check_focus_strategy(lambda agent, sizes: MyFocus(agent, sizes), sizes=env.state_sizes)
+
 A failing check raises :class:`ConformanceError` (an ``AssertionError``) whose message names the
 check, the invariant that broke and a concrete counterexample. The checks draw their random cases
 from one seeded :class:`numpy.random.Generator`, so a failure reproduces exactly.
@@ -27,7 +33,8 @@ Factories
 ---------
 focus factory
     ``factory(agent, sizes) -> StateFocus``: a fresh focus of agent ``agent`` over components with
-    ``sizes`` local states.
+    ``sizes`` local states. ``sizes`` is one of :data:`DEFAULT_SIZES`, or one of the worlds passed
+    as the checks' ``sizes`` argument.
 detector factory
     ``factory() -> ConvergenceDetector``: a fresh detector.
 learner factory
@@ -37,6 +44,7 @@ learner factory
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Iterator, Sequence
 from typing import NoReturn
 
@@ -62,11 +70,25 @@ __all__ = [
 FocusFactory = Callable[[int, Sequence[int]], StateFocus]
 DetectorFactory = Callable[[], ConvergenceDetector]
 LearnerFactory = Callable[[int, int], TabularLearner]
+#: The ``sizes`` argument of the focus checks: one world (a state size per component) or several.
+WorldSizes = Sequence[int] | Sequence[Sequence[int]]
 
 #: Component sizes the focus checks run on: 2 to 4 components, every one as the own component.
 DEFAULT_SIZES: tuple[tuple[int, ...], ...] = ((4, 3), (3, 2, 4), (2, 3, 2, 3), (5, 5))
 #: Largest key space on which a dense table is built during the checks.
 _DENSE_LIMIT = 200_000
+#: Fewest components a world of the focus checks may have: with one, there is nothing besides the
+#: agent's own component to focus on, and every expansion check would pass without testing anything.
+_MIN_COMPONENTS = 2
+#: Joint spaces up to this size are enumerated whole when the keys before an expansion are recorded
+#: (every one of :data:`DEFAULT_SIZES` is); larger ones, from a user's ``sizes``, are sampled.
+_ENUMERATE_LIMIT = 20_000
+#: Joint states sampled from a joint space larger than ``_ENUMERATE_LIMIT``.
+_N_SAMPLED = 2_000
+_SIZES_ALLOWED = (
+    f"a sequence of per-component state sizes (ints >= 1, at least {_MIN_COMPONENTS} components), "
+    "or a non-empty sequence of such sequences (several worlds)"
+)
 
 
 class ConformanceError(AssertionError):
@@ -103,6 +125,60 @@ def _verdicts(rng: np.random.Generator, n_own: int) -> Iterator[Verdict]:
             yield Verdict(states, step, "conformance: localised")
 
 
+def _is_sequence(obj: object) -> bool:
+    return isinstance(obj, Sequence) and not isinstance(obj, str | bytes | bytearray)
+
+
+def _world(obj: object, name: str) -> tuple[int, ...]:
+    """One world of the ``sizes`` argument, checked; ``name`` is how the messages call it."""
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    if not _is_sequence(obj):
+        raise TypeError(
+            f"{name} must be a sequence of ints, got {obj!r} ({type(obj).__name__}); "
+            f"sizes must be {_SIZES_ALLOWED}"
+        )
+    assert isinstance(obj, Sequence)
+    out = []
+    for i, x in enumerate(obj):
+        if isinstance(x, bool) or not isinstance(x, numbers.Integral):
+            raise TypeError(
+                f"{name}[{i}] must be an int (a state size >= 1), got {x!r} "
+                f"({type(x).__name__}); sizes must be {_SIZES_ALLOWED}"
+            )
+        if x < 1:
+            raise ValueError(
+                f"{name}[{i}] must be a state size >= 1, got {x!r}; sizes must be {_SIZES_ALLOWED}"
+            )
+        out.append(int(x))
+    if len(out) < _MIN_COMPONENTS:
+        raise ValueError(
+            f"{name} must have at least {_MIN_COMPONENTS} components (the focus checks need a "
+            f"component other than the agent's own), got {len(out)}: {obj!r}; "
+            f"sizes must be {_SIZES_ALLOWED}"
+        )
+    return tuple(out)
+
+
+def _worlds(sizes: object, default: Sequence[tuple[int, ...]]) -> tuple[tuple[int, ...], ...]:
+    """The worlds a focus check runs on: ``default`` if ``sizes`` is None, else ``sizes``, checked.
+
+    ``sizes`` is one world (a sequence of ints) or a sequence of worlds.
+    """
+    if sizes is None:
+        return tuple(default)
+    if isinstance(sizes, np.ndarray):
+        sizes = sizes.tolist()
+    if not _is_sequence(sizes):
+        raise TypeError(f"sizes must be {_SIZES_ALLOWED}, got {sizes!r} ({type(sizes).__name__})")
+    assert isinstance(sizes, Sequence)
+    if len(sizes) == 0:
+        raise ValueError(f"sizes must be {_SIZES_ALLOWED}, got an empty {type(sizes).__name__}")
+    if all(_is_sequence(w) or isinstance(w, np.ndarray) for w in sizes):
+        return tuple(_world(w, f"sizes[{i}]") for i, w in enumerate(sizes))
+    return (_world(sizes, "sizes"),)
+
+
 def _random_table(rng: np.random.Generator, backend: str, n_keys: int, n_actions: int) -> QTable:
     if backend == "dense":
         return DenseTable.from_array(rng.normal(size=(n_keys, n_actions)).round(3))
@@ -115,10 +191,27 @@ def _random_table(rng: np.random.Generator, backend: str, n_keys: int, n_actions
 # -- focus strategies ---------------------------------------------------------------------------
 
 
-def check_focus_keys(factory: FocusFactory, *, seed: int = 0) -> None:
-    """Keys are Python ints in ``range(n_keys)`` and ``local_state(key(s)) == s[agent]``."""
+def check_focus_keys(
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0
+) -> None:
+    """Keys are Python ints in ``range(n_keys)`` and ``local_state(key(s)) == s[agent]``.
+
+    Checked for every agent of every world.
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``, see the module docstring.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on (one state size >= 1 per component, at least two components), or
+        several worlds. When given, the check builds every focus on exactly these sizes; ``None``
+        (the default) checks on :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases.
+    """
+    worlds = _worlds(sizes, DEFAULT_SIZES)
     rng = np.random.default_rng(seed)
-    for sizes in DEFAULT_SIZES:
+    for sizes in worlds:
         for agent in range(len(sizes)):
             focus = factory(agent, sizes)
             _keys_ok("check_focus_keys", focus, sizes, agent, rng)
@@ -141,10 +234,32 @@ def _keys_ok(
             _fail(check, f"local_state(key({s})) = {own}, but the agent's own state is {s[agent]}")
 
 
-def check_focus_refinement(factory: FocusFactory, *, seed: int = 0, n_expansions: int = 6) -> None:
-    """Over random expansion sequences: ``key(s) == parent(key'(s))`` and sizes are consistent."""
-    for focus, sizes, agent, before, refinement, rng in _expansions(factory, seed, n_expansions):
-        check = "check_focus_refinement"
+def check_focus_refinement(
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0, n_expansions: int = 6
+) -> None:
+    """Over random expansion sequences: ``key(s) == parent(key'(s))`` and sizes are consistent.
+
+    Checked for every agent of every world, on every joint state (on a sample of them in joint
+    spaces of more than 20 000 states).
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``, see the module docstring.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on (one state size >= 1 per component, at least two components), or
+        several worlds. When given, the check builds every focus on exactly these sizes; ``None``
+        (the default) checks on :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases.
+    n_expansions : int, optional
+        Number of verdicts given to each focus.
+    """
+    check = "check_focus_refinement"
+    worlds = _worlds(sizes, DEFAULT_SIZES)
+    for focus, sizes, agent, before, refinement, rng in _expansions(
+        factory, worlds, seed, n_expansions
+    ):
         if refinement.n_keys_before != before.n_keys:
             _fail(
                 check,
@@ -188,13 +303,30 @@ def check_focus_refinement(factory: FocusFactory, *, seed: int = 0, n_expansions
 
 
 def check_focus_value_preservation(
-    factory: FocusFactory, *, seed: int = 0, n_expansions: int = 6
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0, n_expansions: int = 6
 ) -> None:
-    """Eq. 3.3: after every expansion the agent reads the same Q-values for every joint state."""
+    """Eq. 3.3: after every expansion the agent reads the same Q-values for every joint state.
+
+    Checked for every agent of every world, on a dense and a lazy table.
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``, see the module docstring.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on (one state size >= 1 per component, at least two components), or
+        several worlds. When given, the check builds every focus on exactly these sizes; ``None``
+        (the default) checks on :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases.
+    n_expansions : int, optional
+        Number of verdicts given to each focus.
+    """
     check = "check_focus_value_preservation"
+    worlds = _worlds(sizes, DEFAULT_SIZES)
     for backend in ("dense", "lazy"):
         rng = np.random.default_rng(seed)
-        for sizes in DEFAULT_SIZES:
+        for sizes in worlds:
             for agent in range(len(sizes)):
                 focus = factory(agent, sizes)
                 if backend == "dense" and focus.n_keys > _DENSE_LIMIT:
@@ -220,10 +352,27 @@ def check_focus_value_preservation(
                             )
 
 
-def check_focus_determinism(factory: FocusFactory, *, seed: int = 0) -> None:
-    """Two foci built alike and given the same verdicts produce the same keys."""
+def check_focus_determinism(
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0
+) -> None:
+    """Two foci built alike and given the same verdicts produce the same keys.
+
+    Checked for agent 0 of every world (of the first two of :data:`DEFAULT_SIZES` by default).
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``, see the module docstring.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on (one state size >= 1 per component, at least two components), or
+        several worlds. When given, the check builds every focus on exactly these sizes; ``None``
+        (the default) checks on :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases.
+    """
     check = "check_focus_determinism"
-    for sizes in DEFAULT_SIZES[:2]:
+    worlds = _worlds(sizes, DEFAULT_SIZES[:2])
+    for sizes in worlds:
         a, b = factory(0, sizes), factory(0, sizes)
         va, vb = (
             _verdicts(np.random.default_rng(seed), sizes[0]),
@@ -239,11 +388,28 @@ def check_focus_determinism(factory: FocusFactory, *, seed: int = 0) -> None:
                     _fail(check, f"two identical foci give different keys for {s}")
 
 
-def check_focus_declines_cleanly(factory: FocusFactory, *, seed: int = 0) -> None:
-    """``expand`` returning ``None`` leaves keys unchanged; an exhausted focus always declines."""
+def check_focus_declines_cleanly(
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0
+) -> None:
+    """``expand`` returning ``None`` leaves keys unchanged; an exhausted focus always declines.
+
+    Checked for agent 0 of every world (of the first three of :data:`DEFAULT_SIZES` by default).
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``, see the module docstring.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on (one state size >= 1 per component, at least two components), or
+        several worlds. When given, the check builds every focus on exactly these sizes; ``None``
+        (the default) checks on :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases.
+    """
     check = "check_focus_declines_cleanly"
+    worlds = _worlds(sizes, DEFAULT_SIZES[:3])
     rng = np.random.default_rng(seed)
-    for sizes in DEFAULT_SIZES[:3]:
+    for sizes in worlds:
         focus = factory(0, sizes)
         verdicts = _verdicts(rng, sizes[0])
         for _ in range(8):
@@ -262,27 +428,34 @@ def check_focus_declines_cleanly(factory: FocusFactory, *, seed: int = 0) -> Non
 
 
 def _expansions(
-    factory: FocusFactory, seed: int, n_expansions: int
+    factory: FocusFactory, worlds: Sequence[tuple[int, ...]], seed: int, n_expansions: int
 ) -> Iterator[tuple[StateFocus, Sequence[int], int, _Frozen, Refinement, np.random.Generator]]:
-    # The sizes are small, so every joint state is checked.
     rng = np.random.default_rng(seed)
-    for sizes in DEFAULT_SIZES:
+    for sizes in worlds:
         for agent in range(len(sizes)):
             focus = factory(agent, sizes)
             verdicts = _verdicts(rng, sizes[agent])
             for _ in range(n_expansions):
-                before = _Frozen(focus, sizes)
+                before = _Frozen(focus, sizes, rng)
                 refinement = focus.expand(next(verdicts))
                 if refinement is not None:
                     yield focus, sizes, agent, before, refinement, rng
 
 
 class _Frozen:
-    """The key of every joint state under a focus, recorded before it expands."""
+    """The key of every joint state under a focus, recorded before it expands.
 
-    def __init__(self, focus: StateFocus, sizes: Sequence[int]) -> None:
+    A joint space of more than ``_ENUMERATE_LIMIT`` states (only a user's ``sizes`` make one) is
+    sampled instead: ``_N_SAMPLED`` joint states drawn from ``rng``, the extreme ones first.
+    """
+
+    def __init__(self, focus: StateFocus, sizes: Sequence[int], rng: np.random.Generator) -> None:
         self.n_keys = focus.n_keys
-        self.keys = {s: focus.key(s) for s in _all_joints(sizes)}
+        if math.prod(sizes) <= _ENUMERATE_LIMIT:
+            joints = _all_joints(sizes)
+        else:
+            joints = list(_joints(rng, sizes, _N_SAMPLED))
+        self.keys = {s: focus.key(s) for s in joints}
 
     def key(self, joint: tuple[int, ...]) -> int:
         return self.keys[joint]
@@ -292,17 +465,34 @@ def _all_joints(sizes: Sequence[int]) -> list[tuple[int, ...]]:
     return [tuple(s) for s in np.indices(tuple(sizes)).reshape(len(sizes), -1).T.tolist()]
 
 
-def check_focus_contraction(factory: FocusFactory, *, seed: int = 0, n_rounds: int = 4) -> None:
+def check_focus_contraction(
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0, n_rounds: int = 4
+) -> None:
     """What contraction promises, for foci with ``contracts = True`` (others pass trivially).
 
     After random expansions, a random table and random visit counts: a returned refinement maps
     every current key to the coarse key of the same joint state; the merged table gives every
     value within the range of the values it merges, keeps a value exactly where the merged keys
-    agreed, and keeps an action greedy where it was greedy in every visited merged key.
+    agreed, and keeps an action greedy where it was greedy in every visited merged key. Checked
+    for every agent of every world, as long as the focus has at most 200 000 keys.
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``, see the module docstring.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on (one state size >= 1 per component, at least two components), or
+        several worlds. When given, the check builds every focus on exactly these sizes; ``None``
+        (the default) checks on :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases.
+    n_rounds : int, optional
+        Number of expansions, each followed by a contraction, of each focus.
     """
     check = "check_focus_contraction"
+    worlds = _worlds(sizes, DEFAULT_SIZES)
     rng = np.random.default_rng(seed)
-    for sizes in DEFAULT_SIZES:
+    for sizes in worlds:
         for agent in range(len(sizes)):
             focus = factory(agent, sizes)
             if not focus.contracts:
@@ -310,8 +500,10 @@ def check_focus_contraction(factory: FocusFactory, *, seed: int = 0, n_rounds: i
             verdicts = _verdicts(rng, sizes[agent])
             for _ in range(n_rounds):
                 focus.expand(next(verdicts))
-                fine = _Frozen(focus, sizes)
                 n = focus.n_keys
+                if n > _DENSE_LIMIT:
+                    break
+                fine = _Frozen(focus, sizes, rng)
                 q = rng.integers(-3, 3, size=(n, 3)).astype(np.float64)
                 table = DenseTable.from_array(q)
                 visits = {
@@ -367,16 +559,48 @@ def focus_checks() -> list[Callable[..., None]]:
     ]
 
 
-def check_focus_strategy(factory: FocusFactory, *, seed: int = 0) -> None:
+def check_focus_strategy(
+    factory: FocusFactory, *, sizes: WorldSizes | None = None, seed: int = 0
+) -> None:
     """Run every focus check on ``factory(agent, sizes)``; raise :class:`ConformanceError`.
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(agent, sizes) -> StateFocus``: a fresh focus of agent ``agent`` over components
+        with ``sizes`` local states.
+    sizes : sequence of int, or sequence of sequences of int, optional
+        The world to check on: one state size (an int >= 1) per component, at least two
+        components, e.g. ``env.state_sizes``; or a sequence of such worlds. When given, every
+        check calls ``factory`` with exactly these sizes and no others — for every agent in
+        ``range(len(sizes))`` where a check goes through the agents, for agent 0 where it uses
+        one. ``None`` (the default) checks on the small worlds of :data:`DEFAULT_SIZES`.
+    seed : int, optional
+        Seed of the random cases: the same seed gives the same cases.
+
+    Raises
+    ------
+    ConformanceError
+        If a check fails; the message names the check, the broken invariant and a counterexample.
+    TypeError
+        If ``sizes`` is not a sequence of ints (or of sequences of ints); a bool is not a size.
+    ValueError
+        If ``sizes`` is empty, holds a size < 1, or a world with fewer than two components.
 
     Examples
     --------
     >>> from asf.strategies import OneLeapFocus
     >>> check_focus_strategy(OneLeapFocus)
+
+    On the joint space of a 5x5 grid world with two agents, then also on a 12-cell world with
+    three agents:
+
+    >>> check_focus_strategy(OneLeapFocus, sizes=(25, 25))
+    >>> check_focus_strategy(OneLeapFocus, sizes=[(25, 25), (12, 12, 12)])
     """
+    worlds = _worlds(sizes, DEFAULT_SIZES)
     for check in focus_checks():
-        check(factory, seed=seed)
+        check(factory, sizes=None if sizes is None else worlds, seed=seed)
 
 
 # -- detectors ----------------------------------------------------------------------------------

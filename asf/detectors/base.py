@@ -21,7 +21,9 @@ Invariants a subclass must keep
 from __future__ import annotations
 
 import abc
+from typing import Any
 
+from asf.components import BuildContext
 from asf.stats import UpdateStats, Verdict
 
 __all__ = ["ConvergenceDetector"]
@@ -29,6 +31,21 @@ __all__ = ["ConvergenceDetector"]
 
 class ConvergenceDetector(abc.ABC):
     """Abstract convergence detector of one agent (see the module docstring for the contract)."""
+
+    #: ``True`` when the detector reads per-state statistics
+    #: (:attr:`UpdateStats.by_state <asf.stats.UpdateStats.by_state>`): a learner built for a
+    #: method then records them.
+    wants_state_stats: bool = False
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, **params: Any) -> ConvergenceDetector:
+        """Build the detector of agent ``ctx.agent`` for a method (see :mod:`asf.components`).
+
+        The default calls ``cls(**params)``, the detector knowing nothing of its context; the
+        focus is built before it (``ctx.focus``). ``params`` are the values of the parameters
+        the class declares.
+        """
+        return cls(**params)
 
     @abc.abstractmethod
     def observe(self, stats: UpdateStats) -> Verdict | None:

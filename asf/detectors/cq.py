@@ -51,6 +51,7 @@ import attrs
 
 from asf._special import betainc
 from asf._validate import in_open, positive_int
+from asf.components import BuildContext
 from asf.detectors.base import ConvergenceDetector
 from asf.stats import UpdateStats, Verdict
 
@@ -286,6 +287,12 @@ class CQDetector(ConvergenceDetector):
     # [updates with a transition, updates without]: a list, so that the per-update increments
     # do not go through attrs' validating __setattr__
     _counts: list[int] = attrs.field(init=False, factory=lambda: [0, 0], repr=False)
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, **params: Any) -> CQDetector:
+        """The detector of ``ctx.agent``, mapping keys to local states with its focus."""
+        focus = ctx.need_focus()
+        return cls(state_of_key=focus.local_state, **params)
 
     def __attrs_post_init__(self) -> None:
         self._z2 = _normal_quantile(self.significance) ** 2

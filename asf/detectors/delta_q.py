@@ -9,6 +9,7 @@ from collections.abc import Iterable
 import attrs
 
 from asf._validate import in_open, positive_int
+from asf.components import param
 from asf.detectors.base import ConvergenceDetector
 from asf.stats import UpdateStats, Verdict
 
@@ -162,11 +163,29 @@ class DeltaQDetector(ConvergenceDetector):
     [264, 272]
     """
 
-    w: int = attrs.field(default=256, validator=positive_int("w", 2))
-    sigma: int = attrs.field(default=16, validator=[positive_int("sigma"), _check_sigma])
-    tau: float = attrs.field(default=0.1, validator=in_open("tau", 0.0, 1.0))
-    variant: str = attrs.field(default="robust", validator=_check_variant)
-    plateau_drop: float = attrs.field(default=0.25, validator=in_open("plateau_drop", 0.0, 1.0))
+    w: int = param(256, validator=positive_int("w", 2), help="ΔQ detector window w, in ΔQ values")
+    sigma: int = param(
+        16,
+        validator=[positive_int("sigma"), _check_sigma],
+        help="samples per window σ (w must be divisible by it)",
+    )
+    tau: float = param(
+        0.1,
+        validator=in_open("tau", 0.0, 1.0),
+        help="relative width τ of the detector's tolerance bands, in (0, 1)",
+    )
+    variant: str = param(
+        "robust",
+        validator=_check_variant,
+        choices=tuple(VARIANTS),
+        help="decision rule: robust (default) or paper (the literal reading of section 3.3)",
+    )
+    plateau_drop: float = param(
+        0.25,
+        validator=in_open("plateau_drop", 0.0, 1.0),
+        help="robust rule: no decision before the window mean fell this fraction below its "
+        "maximum, in (0, 1)",
+    )
     record: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
     samples: list[DeltaQSample] = attrs.field(init=False, factory=list, repr=False)
     _window: deque[float] = attrs.field(init=False, repr=False)

@@ -20,6 +20,7 @@ from collections.abc import Iterable
 import attrs
 
 from asf._validate import in_open, in_open_closed, positive_int
+from asf.components import param
 from asf.detectors.base import ConvergenceDetector
 from asf.detectors.delta_q import mean_difference
 from asf.stats import UpdateStats, Verdict
@@ -177,11 +178,30 @@ class PerStateDeltaQDetector(ConvergenceDetector):
     [(36, [3]), (72, [3])]
     """
 
-    w: int = attrs.field(default=128, validator=positive_int("w", 2))
-    sigma: int = attrs.field(default=16, validator=[positive_int("sigma"), _check_sigma])
-    tau: float = attrs.field(default=0.1, validator=in_open("tau", 0.0, 1.0))
-    drift: float | None = attrs.field(default=0.5, validator=_check_drift)
-    localise: bool = attrs.field(default=True, validator=attrs.validators.instance_of(bool))
+    w: int = param(
+        128, validator=positive_int("w", 2), help="window in ΔQ values (of one local state)"
+    )
+    sigma: int = param(
+        16,
+        validator=[positive_int("sigma"), _check_sigma],
+        help="samples per window (w must be divisible by it)",
+    )
+    tau: float = param(
+        0.1,
+        validator=in_open("tau", 0.0, 1.0),
+        help="relative width τ of the detector's tolerance bands, in (0, 1)",
+    )
+    drift: float | None = param(
+        0.5,
+        validator=_check_drift,
+        help="oscillation condition |Σ sign(δ)ΔQ| <= drift·ΣΔQ over the window, in (0, 1]; "
+        "none: no oscillation condition",
+    )
+    localise: bool = param(
+        True,
+        validator=attrs.validators.instance_of(bool),
+        help="analyse each local state on its own (false: all updates as one signal)",
+    )
     record: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
     samples: list[PerStateSample] = attrs.field(init=False, factory=list, repr=False)
     # Internal state is assigned on the per-step path: no validators to run on assignment.
@@ -189,6 +209,11 @@ class PerStateDeltaQDetector(ConvergenceDetector):
         init=False, factory=dict, repr=False, on_setattr=attrs.setters.NO_OP
     )
     _count: int = attrs.field(init=False, default=0, repr=False, on_setattr=attrs.setters.NO_OP)
+
+    @property
+    def wants_state_stats(self) -> bool:  # type: ignore[override]
+        """Per-state statistics are read when the analysis is localised."""
+        return self.localise
 
     def __attrs_post_init__(self) -> None:
         if self.drift is not None:

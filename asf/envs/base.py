@@ -21,7 +21,7 @@ Invariants a subclass must keep
 from __future__ import annotations
 
 import abc
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -61,6 +61,16 @@ class MultiAgentEnv(abc.ABC):
     @abc.abstractmethod
     def finished(self) -> Sequence[bool]:
         """Per agent, whether it has finished in the current trial."""
+
+    def trial_info(self) -> Mapping[str, float]:
+        """Counters of the current trial, since the last :meth:`reset` (optional).
+
+        The runner reads this once at the end of every trial and records the values it knows:
+        ``"collisions"``, the number of steps at which agents collided. The default reports
+        nothing; an environment that has such events overrides it. Keep it cheap to maintain
+        (count in :meth:`step`, build the mapping here).
+        """
+        return {}
 
     @property
     def done(self) -> bool:

@@ -239,6 +239,7 @@ class GridWorld(MultiAgentEnv):
         self._moves = tuple(self._move_table(i) for i in range(self.n_agents))
         self._pos: list[int] = list(lay.starts)
         self._finished: list[bool] = [False] * self.n_agents
+        self._collisions = 0
 
     def _move_table(self, agent: int) -> tuple[tuple[int, ...], ...]:
         lay = self.layout
@@ -269,7 +270,12 @@ class GridWorld(MultiAgentEnv):
     def reset(self, rng: np.random.Generator | None = None) -> tuple[int, ...]:
         self._pos = list(self.layout.starts)
         self._finished = [False] * self.n_agents
+        self._collisions = 0
         return tuple(self._pos)
+
+    def trial_info(self) -> dict[str, float]:
+        """``{"collisions": steps of this trial at which agents collided}``."""
+        return {"collisions": self._collisions}
 
     def step(self, actions: Sequence[int]) -> StepResult:
         n = self.n_agents
@@ -286,6 +292,8 @@ class GridWorld(MultiAgentEnv):
                     raise ValueError(f"action of agent {i} must be in range(5), got {a}")
                 prop[i] = moves[i][pos[i]][a]
         hit = self._resolve(pos, prop) if n > 1 else None
+        if hit is not None:
+            self._collisions += 1
         rewards = [0.0] * n
         arrived = [False] * n
         goals = self.layout.goals

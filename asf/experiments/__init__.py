@@ -1,12 +1,23 @@
 """Runs, trials, methods and the command line's building blocks."""
 
 from asf.experiments.compare import compare_figure, compare_markdown, compare_methods
-from asf.experiments.methods import METHODS, Params, make_agents
+from asf.experiments.methods import (
+    ENTRY_POINT_GROUP,
+    Component,
+    Method,
+    MethodParameter,
+    available_methods,
+    get_method,
+    make_agents,
+    register_method,
+)
 from asf.experiments.parallel import (
     DENSE_LIMIT,
     SEED_DERIVATION,
+    RunsInterrupted,
     RunSpec,
     SignalRecorder,
+    make_env,
     make_results,
     prepare,
     run_many,
@@ -26,7 +37,7 @@ from asf.experiments.results import (
     validate_results,
     write_results,
 )
-from asf.experiments.runner import RunResult, run_trials
+from asf.experiments.runner import Callback, CSVLogger, RunResult, TrialRecord, run_trials
 from asf.experiments.summary import (
     Check,
     Claim,
@@ -36,7 +47,10 @@ from asf.experiments.summary import (
     summary_markdown,
 )
 
-__all__ = ["METHODS", "Params", "RunResult", "make_agents", "run_trials"]
+__all__ = ["ENTRY_POINT_GROUP", "Component", "Method", "MethodParameter", "available_methods"]
+__all__ += ["get_method", "make_agents", "register_method"]
+__all__ += ["CSVLogger", "Callback", "RunResult", "TrialRecord", "run_trials"]
+__all__ += ["RunsInterrupted", "make_env"]
 __all__ += ["FORMAT", "FORMAT_VERSION", "SIGNAL_COLUMNS", "Results", "ResultsFormatError"]
 __all__ += ["RunRecord", "read_results", "validate_results", "write_results"]
 __all__ += ["DENSE_LIMIT", "SEED_DERIVATION", "RunSpec", "SignalRecorder", "make_results"]

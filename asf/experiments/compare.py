@@ -9,8 +9,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from asf.experiments.methods import METHODS
-from asf.experiments.parallel import RunSpec, make_results, run_many
+from asf.experiments.parallel import RunsInterrupted, RunSpec, make_results, run_many
 from asf.experiments.results import Results, write_results, write_text_atomic
 from asf.experiments.summary import config_stats
 
@@ -59,44 +58,17 @@ def compare_markdown(name: str, layout: str, results: Mapping[str, Results]) -> 
             f"{st.total_mean:.0f} | {st.greedy_successes}/{st.n_runs} | {st.q_after:.0f} | {rel} |"
         )
     lines += ["", "Methods:", ""]
-    lines += [f"- `{m}`: {METHODS.get(m, m)}" for m in results]
+    lines += [f"- `{m}`: {r.method_description or m}" for m, r in results.items()]
     lines += ["", "![compare.png](compare.png)", ""]
     return "\n".join(lines)
 
 
 def compare_figure(name: str, results: Mapping[str, Results], path: str | os.PathLike[str]) -> Path:
-    """Mean steps per trial (log scale) of every method, with a 25-75 % band over runs."""
-    import matplotlib
-    import numpy as np
+    """Save :func:`asf.experiments.plots.compare_figure` at ``path`` (kept for old callers)."""
+    from asf.experiments.plots import compare_figure as figure
 
-    from asf.experiments.plots import _RC, PAGE_WIDTH, _figure, _save
-
-    with matplotlib.rc_context(_RC):
-        fig = _figure(PAGE_WIDTH * 0.75, 3.4)
-        ax = fig.subplots()
-        for (m, res), color in zip(results.items(), _COLORS * 3, strict=False):
-            steps = np.array([r.steps_per_trial for r in res.runs], dtype=float)
-            trials = np.arange(1, steps.shape[1] + 1)
-            lo, hi = np.percentile(steps, [25, 75], axis=0)
-            ax.fill_between(trials, lo, hi, color=color, alpha=0.12, lw=0)
-            st = config_stats(res)
-            ax.plot(
-                trials,
-                steps.mean(axis=0),
-                color=color,
-                lw=1.4,
-                label=f"{m} ({st.q_after:.0f} Q entries per agent)",
-            )
-        ax.set_yscale("log")
-        ax.set_xlabel("trial")
-        ax.set_ylabel("steps to complete the trial")
-        ax.grid(True, which="major", alpha=0.3)
-        ax.legend(frameon=False)
-        first = next(iter(results.values()))
-        ax.set_title(
-            f"{name}: mean steps per trial over {first.n_runs} runs (band: 25–75 % of runs)"
-        )
-        return _save(fig, path)
+    figure(results, path, name=name)
+    return Path(path)
 
 
 def compare_methods(
@@ -105,29 +77,57 @@ def compare_methods(
     *,
     name: str,
     workers: int = 1,
+    on_run: Any = None,
+    formats: Sequence[str] = ("png",),
 ) -> dict[str, Any]:
     """Run ``specs`` (one per method, same world); write results, compare.md and compare.png.
 
     Everything is written into a temporary folder beside ``out`` and moved into ``out`` only
-    when complete, so a failure leaves no half-written output.
+    when complete, so a failure leaves no half-written output. On Ctrl-C
+    (:class:`~asf.experiments.RunsInterrupted`) the finished runs of each method are written
+    into ``out``, marked partial where a method did not finish.
+
+    Parameters
+    ----------
+    out : Path
+    specs : sequence of RunSpec
+        One per method, on the same environment.
+    name : str
+        The environment's name (titles).
+    workers : int
+    on_run : callable, optional
+        ``on_run(i, record)`` after each finished run.
+    formats : sequence of str
+        Figure formats (``compare.png``, ``.svg``, ``.pdf``).
 
     Returns
     -------
     dict
         ``{"results": {method: Results}, "files": [Path, ...]}``.
     """
-    records = run_many(list(specs), workers)
+    names = [spec.method_name for spec in specs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"each method is compared once; got {', '.join(names)}")
+    try:
+        records = run_many(list(specs), workers, on_run=on_run)
+    except RunsInterrupted as stop:
+        _write_partial(Path(out), specs, stop)
+        raise
     results = {
-        spec.method: make_results(spec, recs) for spec, recs in zip(specs, records, strict=True)
+        spec.method_name: make_results(spec, recs)
+        for spec, recs in zip(specs, records, strict=True)
     }
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
     try:
-        files = [write_results(tmp / f"results-{m}.json", r) for m, r in results.items()]
+        files = [write_results(tmp / result_file_name(m), r) for m, r in results.items()]
         layout = next(iter(results.values())).layout
-        files.append(compare_figure(name, results, tmp / "compare.png"))
+        from asf.experiments import plots
+
+        fig = plots.compare_figure(results, name=name)
+        files += plots.save_figure(fig, tmp / "compare", list(formats))
         files.append(write_text_atomic(tmp / "compare.md", compare_markdown(name, layout, results)))
         out.mkdir(parents=True, exist_ok=True)
         moved = []
@@ -138,3 +138,20 @@ def compare_methods(
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {"results": results, "files": moved}
+
+
+def result_file_name(method: str) -> str:
+    """``results-<method>.json``, with characters a file name cannot hold replaced."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in method)
+    return f"results-{safe}.json"
+
+
+def _write_partial(out: Path, specs: Sequence[RunSpec], stop: RunsInterrupted) -> list[Path]:
+    """After an interruption: write the finished runs of each method (partial where not all)."""
+    written = []
+    out.mkdir(parents=True, exist_ok=True)
+    for spec, recs in zip(specs, stop.records, strict=True):
+        if recs:
+            res = make_results(spec, recs, partial=len(recs) != spec.n_runs)
+            written.append(write_results(out / result_file_name(spec.method_name), res))
+    return written

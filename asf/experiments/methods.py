@@ -1,298 +1,581 @@
-"""Ready-made agents for the paper's three methods and the variants, and their parameters."""
+"""Methods: named recipes of an agent's focus, detector, learner and exploration.
+
+A :class:`Method` says which component class each agent gets in each of the four roles, which
+of the components' declared parameters (:mod:`asf.components`) it fixes, which it exposes and
+under what names, and with which defaults. Methods live in one open registry:
+
+* the built-in methods (``single``, ``full``, ``asf``, ``region``, ``agentwise``,
+  ``region-agentwise``, ``asf-contract``, ``asf-oscillation``) are registered below with
+  :func:`register_method`, the same public call a user has;
+* a package's methods appear by themselves through the entry-point group ``asf.methods``
+  (each entry point names a :class:`Method`);
+* ``"package.module:name"`` names a :class:`Method` object anywhere importable, without
+  registering or installing anything (the current folder is searched too, as ``python -m``
+  does).
+
+:func:`get_method` resolves a name in that order; :func:`available_methods` lists them all.
+
+Examples
+--------
+>>> from asf.experiments import get_method
+>>> m = get_method("region")
+>>> [p.name for p in m.parameters()][:3]
+['radius', 'region_w', 'region_sigma']
+>>> from asf.envs import paper_world
+>>> [a.learner.table.n_entries for a in make_agents(paper_world("c"), "full")]
+[6480, 6480]
+"""
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import importlib
+import importlib.metadata
+import os
+import sys
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import attrs
 
-from asf._validate import in_closed, in_half_open, in_open, in_open_closed, positive_int
 from asf.agent import Agent
-from asf.detectors.base import ConvergenceDetector
-from asf.detectors.delta_q import VARIANTS, DeltaQDetector
+from asf.components import BuildContext, Parameter, parameters
+from asf.detectors.delta_q import DeltaQDetector
 from asf.detectors.never import NeverDetector
 from asf.detectors.per_state import PerStateDeltaQDetector
 from asf.envs.base import MultiAgentEnv
-from asf.envs.gridworld import GridWorld
 from asf.exploration import EpsilonGreedy
 from asf.learners.qlambda import QLambda
-from asf.qtable import Storage
 from asf.strategies.agentwise import AgentwiseFocus
-from asf.strategies.base import StateFocus
 from asf.strategies.contraction import ContractingFocus
 from asf.strategies.paper import FullStateFocus, OneLeapFocus, SingleAgentFocus
-from asf.strategies.region import RegionFocus, grid_neighbours
+from asf.strategies.region import RegionFocus
 
-__all__ = ["METHODS", "Params", "make_agents"]
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "ROLES",
+    "Component",
+    "Method",
+    "MethodParameter",
+    "available_methods",
+    "class_path",
+    "get_method",
+    "import_object",
+    "make_agents",
+    "register_method",
+]
 
-#: Method names and what they are.
-METHODS: dict[str, str] = {
-    "single": "single-agent Q(λ): own state only, never expands",
-    "full": "full-state Q(λ): the complete joint state from the start",
-    "asf": "ASF-Q: own state, one-leap expansion to the full state on the ΔQ detector's verdict",
-    "region": "region-limited ASF: the other agents' state added only around the local states "
-    "where the per-state ΔQ analysis fails (RegionFocus + PerStateDeltaQDetector)",
-    "agentwise": "per-agent ASF: one other agent at a time, the most relevant one, on each ΔQ "
-    "verdict (AgentwiseFocus)",
-    "region-agentwise": "per-state agent sets: the most relevant other agent, added only where "
-    "the per-state ΔQ analysis fails",
-    "asf-contract": "ASF-Q with contraction: one leap, and between trials the local states whose "
-    "keys all agree on the greedy action return to the own state (ContractingFocus)",
-}
-Method = Literal["single", "full", "asf", "region", "agentwise", "region-agentwise", "asf-contract"]
-
-
-#: Detector rules of the global (non-per-state) methods: the ΔQ detector's variants, and
-#: "oscillation", the ΔQ analysis with the per-state detector's oscillation condition applied to
-#: all updates at once (PerStateDeltaQDetector(localise=False); docs/strategies.md shows it works
-#: across world sizes with one fixed window, w = 512).
-DETECTORS: tuple[str, ...] = (*VARIANTS, "oscillation")
+#: The entry-point group through which installed packages provide methods.
+ENTRY_POINT_GROUP = "asf.methods"
+#: The four roles of an agent's components, in the order they are built.
+ROLES = ("focus", "detector", "learner", "exploration")
 
 
-def _check_detector(_inst: Params, _attr: object, value: object) -> None:
-    if value not in DETECTORS:
-        raise ValueError(f"detector must be one of {', '.join(DETECTORS)}; got {value!r}")
+def class_path(obj: Any) -> str:
+    """``"module:QualName"`` of a class or function (how results files name components)."""
+    return f"{obj.__module__}:{obj.__qualname__}"
 
 
-def _divisible(window: str, samples: str) -> Any:
-    def check(inst: Params, _attr: object, value: int) -> None:
-        w = getattr(inst, window)
-        if w % value:
+def import_object(path: str) -> Any:
+    """The object named ``"package.module:attribute"`` (attributes may be dotted).
+
+    The module is imported as usual; if it is not found, the current working folder is tried
+    as well (so ``examples.mine:method`` works from a project's root without installing it).
+
+    Raises
+    ------
+    ValueError
+        If ``path`` is not of the form ``module:attribute``, the module cannot be imported, or
+        it has no such attribute; the message says which.
+    """
+    if not isinstance(path, str) or path.count(":") != 1:
+        raise ValueError(f"expected 'package.module:name', got {path!r}")
+    module_name, _, attr = path.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"expected 'package.module:name', got {path!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        cwd = os.getcwd()
+        top = module_name.split(".")[0]
+        if exc.name not in (top, module_name) or cwd in sys.path:
+            raise ValueError(f"cannot import {module_name!r} (from {path!r}): {exc}") from None
+        sys.path.insert(0, cwd)
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc2:
             raise ValueError(
-                f"{window} must be divisible by {samples}, got {window}={w}, {samples}={value}"
-            )
+                f"cannot import {module_name!r} (from {path!r}): {exc2}; looked in sys.path and "
+                f"in the current folder {cwd}"
+            ) from None
+    except ImportError as exc:
+        raise ValueError(f"cannot import {module_name!r} (from {path!r}): {exc}") from None
+    obj: Any = module
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ValueError(f"module {module_name!r} has no attribute {attr!r}") from None
+    return obj
 
-    return check
 
-
-def _help(text: str) -> dict[str, str]:
-    return {"help": text}
+def _mapping(value: Mapping[str, Any] | None) -> dict[str, Any]:
+    return dict(value) if value else {}
 
 
 @attrs.frozen
-class Params:
-    """Learning and detector parameters; defaults are the paper's (section 4.1), except the
-    detector's decision rule (``detector``, see docs/detector.md).
+class Component:
+    """One role of a method: a component class and what the method does with its parameters.
 
     Parameters
     ----------
-    alpha : float
-        Q(λ) learning rate (0.3), in (0, 1].
-    gamma : float
-        Discount factor (0.95), in [0, 1].
-    lam : float
-        Trace decay λ (0.5), in [0, 1].
-    epsilon0 : float
-        Initial exploration probability (0.3), decayed as ``ε0 / N`` in trial ``N``.
-    w : int
-        ΔQ detector window in ΔQ values (256).
-    sigma : int
-        Samples per window (16); ``w`` must be divisible by it.
-    tau : float
-        Relative width of the detector's tolerance bands (0.1), in (0, 1).
-    watkins : bool
-        Watkins's trace cut after exploratory actions (default ``True``).
-    trace_cutoff : float
-        Traces below this are dropped (1e-4).
-    detector : {"robust", "paper", "oscillation"}
-        Decision rule of the ΔQ detector of methods ``asf``, ``agentwise`` and ``asf-contract``:
-        "robust" (default), "paper", the literal reading of the paper's section 3.3
-        (docs/detector.md compares them), or "oscillation", the paper's analysis plus the
-        oscillation condition ``drift`` over all updates (docs/strategies.md: with ``w=512`` it
-        works across world sizes).
-    plateau_drop : float
-        Robust rule only: no decision until the window mean of ΔQ has fallen this fraction below
-        its running maximum, i.e. has left the initial exploratory plateau (0.25), in (0, 1).
-    region_w : int
-        Per-state detector (methods ``region``, ``region-agentwise``): window in ΔQ values of one
-        local state (128).
-    region_sigma : int
-        Per-state detector: samples per window (16); ``region_w`` must be divisible by it.
-    drift : float
-        Per-state detector: oscillation condition, ``|Σ sign(δ)·ΔQ| <= drift·ΣΔQ`` over the
-        window (0.5), in (0, 1].
-    radius : int
-        Method ``region`` on grid worlds: a failing local state also expands the cells within
-        this many moves (1); 0 expands the failing states only.
-    contract_min_visits : int
-        Method ``asf-contract``: updates a key needs before it counts as evidence (10).
+    cls : type
+        The component class; built per agent with ``cls.from_context(ctx, **params)``.
+    fixed : mapping, optional
+        Parameter (or ``from_context`` keyword) values the method sets and does not expose.
+    defaults : mapping, optional
+        The method's own defaults for exposed parameters (the class's defaults otherwise).
+    rename : mapping, optional
+        ``parameter -> option name``: the name under which the method exposes a parameter
+        (two components of one method cannot expose the same name).
     """
 
-    alpha: float = attrs.field(
-        default=0.3,
-        validator=in_open_closed("alpha", 0.0, 1.0),
-        metadata=_help("Q(λ) learning rate α, in (0, 1]"),
+    cls: type
+    fixed: dict[str, Any] = attrs.field(factory=dict, converter=_mapping)
+    defaults: dict[str, Any] = attrs.field(factory=dict, converter=_mapping)
+    rename: dict[str, str] = attrs.field(factory=dict, converter=_mapping)
+
+    def __attrs_post_init__(self) -> None:
+        if not isinstance(self.cls, type) or not hasattr(self.cls, "from_context"):
+            raise TypeError(
+                f"a component must be a class with a from_context classmethod (a subclass of "
+                f"StateFocus, ConvergenceDetector, TabularLearner or EpsilonGreedy), got "
+                f"{self.cls!r}"
+            )
+        names = {p.name for p in parameters(self.cls)}
+        for what, keys in (("defaults", self.defaults), ("rename", self.rename)):
+            unknown = sorted(set(keys) - names)
+            if unknown:
+                raise ValueError(
+                    f"{what} of {self.cls.__name__} name {', '.join(unknown)}, which it does "
+                    f"not declare; its parameters: {', '.join(sorted(names)) or 'none'}"
+                )
+        both = sorted(set(self.fixed) & set(self.defaults))
+        if both:
+            raise ValueError(f"{', '.join(both)} cannot be both fixed and given a default")
+
+    def exposed(self) -> list[tuple[str, Parameter, Any]]:
+        """``(option name, parameter, default)`` of every parameter the method exposes."""
+        return [
+            (self.rename.get(p.name, p.name), p, self.defaults.get(p.name, p.default))
+            for p in parameters(self.cls)
+            if p.name not in self.fixed
+        ]
+
+
+def _component(value: Component | type) -> Component:
+    return value if isinstance(value, Component) else Component(value)
+
+
+@attrs.frozen
+class MethodParameter:
+    """A parameter as a method exposes it.
+
+    Attributes
+    ----------
+    name : str
+        The option name (``asf run --NAME``, the key in experiment files and results).
+    role : str
+        One of :data:`ROLES`.
+    parameter : Parameter
+        The component's declaration (its field name, type, help, choices).
+    default : Any
+        The method's default.
+    """
+
+    name: str
+    role: str
+    parameter: Parameter
+    default: Any
+
+    @property
+    def help(self) -> str:
+        return self.parameter.help
+
+    @property
+    def type(self) -> Any:
+        return self.parameter.type
+
+
+def _optional(hint: Any) -> bool:
+    origin = typing.get_origin(hint)
+    return origin in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint)
+
+
+@attrs.frozen
+class Method:
+    """A named recipe for the agents of a run.
+
+    Parameters
+    ----------
+    name : str
+        The method's name (``asf run --method NAME``).
+    focus, detector : Component or type
+        The components of those roles (a bare class is ``Component(cls)``).
+    learner : Component or type, default QLambda
+    exploration : Component or type, default EpsilonGreedy
+    description : str
+        One line: what the method is.
+
+    Examples
+    --------
+    >>> from asf import NeverDetector, SingleAgentFocus
+    >>> m = Method("mine", focus=SingleAgentFocus, detector=NeverDetector,
+    ...            learner=Component(QLambda, defaults={"alpha": 0.1}))
+    >>> m.resolve({"gamma": 0.9})["alpha"], m.resolve({"gamma": 0.9})["gamma"]
+    (0.1, 0.9)
+    """
+
+    name: str = attrs.field()
+    focus: Component = attrs.field(converter=_component)
+    detector: Component = attrs.field(converter=_component)
+    learner: Component = attrs.field(factory=lambda: Component(QLambda), converter=_component)
+    exploration: Component = attrs.field(
+        factory=lambda: Component(EpsilonGreedy), converter=_component
     )
-    gamma: float = attrs.field(
-        default=0.95,
-        validator=in_closed("gamma", 0.0, 1.0),
-        metadata=_help("discount factor γ, in [0, 1]"),
-    )
-    lam: float = attrs.field(
-        default=0.5,
-        validator=in_closed("lam", 0.0, 1.0),
-        metadata=_help("eligibility-trace decay λ, in [0, 1]"),
-    )
-    epsilon0: float = attrs.field(
-        default=0.3,
-        validator=in_closed("epsilon0", 0.0, 1.0),
-        metadata=_help("initial exploration probability ε0, decayed as ε0/N in trial N"),
-    )
-    w: int = attrs.field(
-        default=256,
-        validator=positive_int("w", 2),
-        metadata=_help("ΔQ detector window w, in ΔQ values"),
-    )
-    sigma: int = attrs.field(
-        default=16,
-        validator=[positive_int("sigma"), _divisible("w", "sigma")],
-        metadata=_help("samples per window σ (w must be divisible by it)"),
-    )
-    tau: float = attrs.field(
-        default=0.1,
-        validator=in_open("tau", 0.0, 1.0),
-        metadata=_help("relative width τ of the detector's tolerance bands, in (0, 1)"),
-    )
-    watkins: bool = attrs.field(
-        default=True,
-        validator=attrs.validators.instance_of(bool),
-        metadata=_help("Watkins's Q(λ): cut traces after an exploratory action"),
-    )
-    trace_cutoff: float = attrs.field(
-        default=1e-4,
-        validator=in_half_open("trace_cutoff", 0.0, 1.0),
-        metadata=_help("eligibility traces below this are dropped, in [0, 1)"),
-    )
-    detector: Literal["robust", "paper", "oscillation"] = attrs.field(
-        default="robust",
-        validator=_check_detector,
-        metadata=_help(
-            "decision rule of the ΔQ detector: robust, paper (the literal one), or oscillation "
-            "(with the drift condition; use --w 512 on large worlds)"
-        ),
-    )
-    plateau_drop: float = attrs.field(
-        default=0.25,
-        validator=in_open("plateau_drop", 0.0, 1.0),
-        metadata=_help(
-            "robust rule: no decision before the window mean fell this fraction "
-            "below its maximum, in (0, 1)"
-        ),
-    )
-    region_w: int = attrs.field(
-        default=128,
-        validator=positive_int("region_w", 2),
-        metadata=_help("per-state detector window, in ΔQ values of one local state"),
-    )
-    region_sigma: int = attrs.field(
-        default=16,
-        validator=[positive_int("region_sigma"), _divisible("region_w", "region_sigma")],
-        metadata=_help("per-state detector samples per window"),
-    )
-    drift: float = attrs.field(
-        default=0.5,
-        validator=in_open_closed("drift", 0.0, 1.0),
-        metadata=_help("per-state detector oscillation condition |Σ sign(δ)ΔQ| <= drift·ΣΔQ"),
-    )
-    radius: int = attrs.field(
-        default=1,
-        validator=positive_int("radius", 0),
-        metadata=_help("method region on grid worlds: neighbourhood radius in moves"),
-    )
-    contract_min_visits: int = attrs.field(
-        default=10,
-        validator=positive_int("contract_min_visits"),
-        metadata=_help("method asf-contract: updates a key needs to count as evidence"),
+    description: str = ""
+
+    @name.validator
+    def _check_name(self, _attr: Any, value: Any) -> None:
+        if not isinstance(value, str) or not value or value.split() != [value]:
+            raise ValueError(f"a method name must be a non-empty word, got {value!r}")
+
+    def __attrs_post_init__(self) -> None:
+        seen: dict[str, str] = {}
+        for mp in self.parameters():
+            if mp.name in seen:
+                raise ValueError(
+                    f"method {self.name!r}: the {seen[mp.name]} and the {mp.role} both expose a "
+                    f"parameter {mp.name!r}; rename one (Component(..., rename={{...}}))"
+                )
+            seen[mp.name] = mp.role
+
+    def components(self) -> dict[str, Component]:
+        """``role -> Component`` in build order."""
+        return {role: getattr(self, role) for role in ROLES}
+
+    def parameters(self) -> list[MethodParameter]:
+        """Every parameter the method exposes, by role in build order."""
+        return [
+            MethodParameter(name, role, p, default)
+            for role, comp in self.components().items()
+            for name, p, default in comp.exposed()
+        ]
+
+    def resolve(self, values: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Every exposed parameter's value: ``values`` over the method's defaults.
+
+        The string ``"none"`` stands for ``None`` where a parameter allows ``None`` (experiment
+        files cannot hold ``None``).
+
+        Raises
+        ------
+        ValueError
+            If ``values`` names a parameter the method does not expose; the message lists the
+            method's parameters. (Values themselves are checked by the components'
+            validators when agents are built.)
+        """
+        values = dict(values or {})
+        params = self.parameters()
+        names = [mp.name for mp in params]
+        unknown = [k for k in values if k not in names]
+        if unknown:
+            raise ValueError(
+                f"method {self.name!r} has no parameter {', '.join(map(repr, unknown))}; its "
+                f"parameters: {', '.join(names) or 'none'}"
+            )
+        out = {}
+        for mp in params:
+            v = values.get(mp.name, mp.default)
+            if isinstance(v, str) and v.lower() == "none" and _optional(mp.type):
+                v = None
+            out[mp.name] = v
+        return out
+
+    def component_params(
+        self, values: Mapping[str, Any] | None = None
+    ) -> dict[str, dict[str, Any]]:
+        """``role -> {keyword: value}``: what each component's ``from_context`` receives."""
+        resolved = self.resolve(values)
+        out: dict[str, dict[str, Any]] = {}
+        for role, comp in self.components().items():
+            kw = dict(comp.fixed)
+            for name, p, _default in comp.exposed():
+                kw[p.name] = resolved[name]
+            out[role] = kw
+        return out
+
+    def describe(self, values: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The resolved composition as plain data (what results files record)."""
+        params = self.component_params(values)
+        return {
+            "name": self.name,
+            "description": self.description,
+            "components": {
+                role: {
+                    "class": class_path(comp.cls),
+                    "params": {k: _plain(v) for k, v in params[role].items()},
+                }
+                for role, comp in self.components().items()
+            },
+        }
+
+    def make_agents(
+        self,
+        env: MultiAgentEnv,
+        values: Mapping[str, Any] | None = None,
+        *,
+        storage: str = "dense",
+    ) -> list[Agent]:
+        """One agent per agent of ``env``, each built from this recipe.
+
+        Components are built in the order focus, detector, learner, exploration, each with
+        ``cls.from_context(ctx, **params)`` (:class:`~asf.components.BuildContext`).
+        """
+        params = self.component_params(values)
+        agents = []
+        for i in range(env.n_agents):
+            ctx = BuildContext(env, i, storage)
+            focus = self.focus.cls.from_context(ctx, **params["focus"])  # type: ignore[attr-defined]
+            ctx = attrs.evolve(ctx, focus=focus)
+            detector = self.detector.cls.from_context(ctx, **params["detector"])  # type: ignore[attr-defined]
+            ctx = attrs.evolve(ctx, detector=detector)
+            learner = self.learner.cls.from_context(ctx, **params["learner"])  # type: ignore[attr-defined]
+            exploration = self.exploration.cls.from_context(ctx, **params["exploration"])  # type: ignore[attr-defined]
+            agents.append(Agent(i, learner, focus, detector, exploration))
+        return agents
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, type) or isinstance(value, types.FunctionType):
+        return class_path(value)
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+# --- the registry ------------------------------------------------------------------------------
+
+_REGISTRY: dict[str, tuple[Method, str]] = {}
+_ENTRY_POINTS_LOADED = False
+
+
+def register_method(method: Method, *, source: str | None = None, replace: bool = False) -> Method:
+    """Add ``method`` to the registry under ``method.name``; return it.
+
+    Parameters
+    ----------
+    method : Method
+    source : str, optional
+        Where it comes from, for listings (default: the calling module's name).
+    replace : bool, default False
+        Allow replacing a method of the same name.
+
+    Raises
+    ------
+    ValueError
+        If the name is taken (and ``replace`` is false) or contains ``:`` (reserved for
+        ``module:name`` paths).
+    """
+    if not isinstance(method, Method):
+        raise TypeError(f"register_method takes a Method, got {type(method).__name__}")
+    if ":" in method.name:
+        raise ValueError(f"method names cannot contain ':', got {method.name!r}")
+    if method.name in _REGISTRY and not replace:
+        raise ValueError(
+            f"a method named {method.name!r} is registered already (from "
+            f"{_REGISTRY[method.name][1]}); pass replace=True to replace it"
+        )
+    if source is None:
+        frame = sys._getframe(1)
+        source = str(frame.f_globals.get("__name__", "?"))
+    _REGISTRY[method.name] = (method, source)
+    return method
+
+
+def _load_entry_points() -> None:
+    global _ENTRY_POINTS_LOADED
+    if _ENTRY_POINTS_LOADED:
+        return
+    _ENTRY_POINTS_LOADED = True
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in _REGISTRY:
+            continue
+        try:
+            obj = ep.load()
+        except Exception as exc:  # a broken plugin must not break asf
+            import logging
+
+            logging.getLogger("asf").warning(
+                "cannot load method %r (%s): %s", ep.name, ep.value, exc
+            )
+            continue
+        if isinstance(obj, Method):
+            if obj.name != ep.name:
+                obj = attrs.evolve(obj, name=ep.name)
+            _REGISTRY[ep.name] = (obj, f"entry point {ep.value}")
+
+
+def available_methods() -> dict[str, tuple[Method, str]]:
+    """``name -> (Method, source)`` of every registered method, entry points included."""
+    _load_entry_points()
+    return dict(_REGISTRY)
+
+
+def get_method(name: str | Method) -> Method:
+    """The method called ``name``: registered, from an entry point, or ``"module:attr"``.
+
+    Raises
+    ------
+    ValueError
+        If there is no such method; the message lists the registered ones.
+    """
+    if isinstance(name, Method):
+        return name
+    if not isinstance(name, str):
+        raise TypeError(f"a method is a name or a Method, got {type(name).__name__}")
+    if name in _REGISTRY:
+        return _REGISTRY[name][0]
+    if ":" in name:
+        obj = import_object(name)
+        if isinstance(obj, Method):
+            return obj
+        raise ValueError(f"{name!r} is a {type(obj).__name__}, not an asf.experiments.Method")
+    _load_entry_points()
+    if name in _REGISTRY:
+        return _REGISTRY[name][0]
+    raise ValueError(
+        f"unknown method {name!r}; allowed: {', '.join(_REGISTRY)}, or 'package.module:name' "
+        "of a Method"
     )
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form."""
-        return attrs.asdict(self)
+
+def method_parameter_names() -> set[str]:
+    """The option names of every registered method (to tell 'not for this method' apart)."""
+    return {mp.name for m, _src in available_methods().values() for mp in m.parameters()}
 
 
 def make_agents(
     env: MultiAgentEnv,
-    method: str,
-    params: Params | None = None,
+    method: str | Method,
+    params: Mapping[str, Any] | None = None,
     *,
-    storage: Storage = "dense",
+    storage: str = "dense",
 ) -> list[Agent]:
-    """Build one agent per agent of ``env`` for one of the paper's methods.
+    """Build one agent per agent of ``env`` for a method.
 
     Parameters
     ----------
     env : MultiAgentEnv
-    method : str
-        One of :data:`METHODS`: ``"single"``, ``"full"`` and ``"asf"`` are the paper's;
-        ``"region"``, ``"agentwise"``, ``"region-agentwise"`` and ``"asf-contract"`` the variants
-        beyond one leap (docs/strategies.md, docs/agentwise.md).
-    params : Params, optional
-        Default: the paper's parameters.
+    method : str or Method
+        A registered name (:func:`available_methods`), ``"package.module:name"``, or a
+        :class:`Method`.
+    params : mapping, optional
+        Values of the method's parameters (``Method.parameters``); the rest take the method's
+        defaults, which for the built-ins are the paper's (section 4.1).
     storage : {"dense", "lazy"}
         Q-table backend.
 
     Examples
     --------
     >>> from asf.envs import paper_world
-    >>> [a.learner.table.n_entries for a in make_agents(paper_world("c"), "full")]
-    [6480, 6480]
+    >>> agents = make_agents(paper_world("b"), "asf", {"w": 128})
+    >>> agents[0].detector.w, agents[0].learner.alpha
+    (128, 0.3)
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; allowed: {', '.join(METHODS)}")
-    p = params if params is not None else Params()
-    if method == "asf-contract" and storage != "dense":
-        raise ValueError("method 'asf-contract' needs storage='dense' (contraction merges rows)")
-    agents = []
-    for i in range(env.n_agents):
-        focus: StateFocus
-        detector: ConvergenceDetector
-        per_state = method in ("region", "region-agentwise")
-        if method == "single":
-            focus, detector = SingleAgentFocus(i, env.state_sizes), NeverDetector()
-        elif method == "full":
-            focus, detector = FullStateFocus(i, env.state_sizes), NeverDetector()
-        else:
-            if method in ("asf", "asf-contract"):
-                focus = OneLeapFocus(i, env.state_sizes)
-                if method == "asf-contract":
-                    focus = ContractingFocus(focus, min_visits=p.contract_min_visits)
-            elif method == "region":
-                neighbours = (
-                    grid_neighbours(env, p.radius, agent=i)
-                    if isinstance(env, GridWorld) and p.radius
-                    else None
-                )
-                focus = RegionFocus(i, env.state_sizes, neighbours=neighbours)
-            else:
-                focus = AgentwiseFocus(i, env.state_sizes)
-            if per_state:
-                detector = PerStateDeltaQDetector(
-                    w=p.region_w, sigma=p.region_sigma, tau=p.tau, drift=p.drift
-                )
-            elif p.detector == "oscillation":
-                detector = PerStateDeltaQDetector(
-                    w=p.w, sigma=p.sigma, tau=p.tau, drift=p.drift, localise=False
-                )
-            else:
-                detector = DeltaQDetector(
-                    w=p.w,
-                    sigma=p.sigma,
-                    tau=p.tau,
-                    variant=p.detector,
-                    plateau_drop=p.plateau_drop,
-                )
-        learner = QLambda(
-            focus.n_keys,
-            env.n_actions[i],
-            alpha=p.alpha,
-            gamma=p.gamma,
-            lam=p.lam,
-            watkins=p.watkins,
-            trace_cutoff=p.trace_cutoff,
-            storage=storage,
-            record_by_state=per_state,
-            state_of_key=focus.local_state if per_state else None,
-            count_visits=focus.contracts,
-        )
-        agents.append(Agent(i, learner, focus, detector, EpsilonGreedy(p.epsilon0)))
-    return agents
+    return get_method(method).make_agents(env, params, storage=storage)
+
+
+# --- the built-in methods ----------------------------------------------------------------------
+
+_DETECTOR = Component(DeltaQDetector, rename={"variant": "detector"})
+_PER_STATE = Component(
+    PerStateDeltaQDetector,
+    fixed={"localise": True},
+    rename={"w": "region_w", "sigma": "region_sigma"},
+)
+
+
+def _builtin(methods: Iterable[Method]) -> None:
+    for m in methods:
+        register_method(m, source="asf (built-in)")
+
+
+_builtin(
+    [
+        Method(
+            "single",
+            focus=SingleAgentFocus,
+            detector=NeverDetector,
+            description="single-agent Q(λ): own state only, never expands",
+        ),
+        Method(
+            "full",
+            focus=FullStateFocus,
+            detector=NeverDetector,
+            description="full-state Q(λ): the complete joint state from the start",
+        ),
+        Method(
+            "asf",
+            focus=OneLeapFocus,
+            detector=_DETECTOR,
+            description="ASF-Q: own state, one-leap expansion to the full state on the ΔQ "
+            "detector's verdict",
+        ),
+        Method(
+            "region",
+            focus=RegionFocus,
+            detector=_PER_STATE,
+            description="region-limited ASF: the other agents' state added only around the "
+            "local states where the per-state ΔQ analysis fails (RegionFocus + "
+            "PerStateDeltaQDetector)",
+        ),
+        Method(
+            "agentwise",
+            focus=AgentwiseFocus,
+            detector=_DETECTOR,
+            description="per-agent ASF: one other agent at a time, the most relevant one, on "
+            "each ΔQ verdict (AgentwiseFocus)",
+        ),
+        Method(
+            "region-agentwise",
+            focus=Component(AgentwiseFocus),
+            detector=_PER_STATE,
+            description="per-state agent sets: the most relevant other agent, added only where "
+            "the per-state ΔQ analysis fails",
+        ),
+        Method(
+            "asf-contract",
+            focus=Component(
+                ContractingFocus,
+                fixed={"inner": OneLeapFocus},
+                rename={"min_visits": "contract_min_visits"},
+            ),
+            detector=_DETECTOR,
+            description="ASF-Q with contraction: one leap, and between trials the local states "
+            "whose keys all agree on the greedy action return to the own state "
+            "(ContractingFocus)",
+        ),
+        Method(
+            "asf-oscillation",
+            focus=OneLeapFocus,
+            detector=Component(
+                PerStateDeltaQDetector, fixed={"localise": False}, defaults={"w": 512}
+            ),
+            description="one leap driven by the ΔQ analysis with the oscillation condition "
+            "over all updates (PerStateDeltaQDetector(localise=False)); works across world "
+            "sizes with w = 512",
+        ),
+    ]
+)

@@ -1,7 +1,7 @@
 """Many runs of one or more configurations, in parallel processes, with reproducible seeds.
 
-A :class:`RunSpec` says everything a run needs (world, method, parameters, trials, caps,
-storage); run ``r`` of a spec draws all its randomness from
+A :class:`RunSpec` says everything a run needs (environment, method and its parameters, trials,
+caps, storage); run ``r`` of a spec draws all its randomness from
 ``numpy.random.default_rng(run_seed(spec.seed, r))``. Runs share nothing, so they can be computed
 in any order by any number of worker processes: the records are identical whatever ``workers`` is.
 
@@ -14,22 +14,27 @@ Examples
 
 from __future__ import annotations
 
+import logging
 import math
+import multiprocessing
 import os
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from typing import Any, cast, get_args
+import platform
+import signal
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, get_args
 
 import attrs
 import numpy as np
 
 from asf._validate import positive_int
+from asf._version import __version__
 from asf.agent import Agent
 from asf.detectors.base import ConvergenceDetector
 from asf.envs import GridWorld, world
-from asf.experiments.methods import METHODS, Params, make_agents
+from asf.envs.base import MultiAgentEnv
+from asf.experiments.methods import Method, class_path, get_method, import_object
 from asf.experiments.results import Results, RunRecord, signal_columns
-from asf.experiments.runner import run_trials
+from asf.experiments.runner import Callback, TrialRecord, run_trials
 from asf.qtable import Storage
 from asf.stats import UpdateStats, Verdict
 
@@ -37,13 +42,17 @@ __all__ = [
     "DENSE_LIMIT",
     "SEED_DERIVATION",
     "RunSpec",
+    "RunsInterrupted",
     "SignalRecorder",
+    "make_env",
     "make_results",
     "prepare",
     "run_many",
     "run_one",
     "run_seed",
 ]
+
+log = logging.getLogger("asf")
 
 #: How :func:`run_seed` derives a run's seed (stored in every results file).
 SEED_DERIVATION = (
@@ -78,14 +87,50 @@ def _check_world(_inst: Any, _attr: Any, value: str | None) -> None:
         world(value)  # raises ValueError naming the allowed worlds
 
 
-def _check_method(_inst: Any, _attr: Any, value: str) -> None:
-    if value not in METHODS:
-        raise ValueError(f"unknown method {value!r}; allowed: {', '.join(METHODS)}")
+def _check_method(_inst: Any, _attr: Any, value: str | Method) -> None:
+    get_method(value)  # raises ValueError naming the registered methods
 
 
 def _check_storage(_inst: Any, _attr: Any, value: str) -> None:
     if value not in STORAGES:
         raise ValueError(f"unknown storage {value!r}; allowed: {', '.join(STORAGES)}")
+
+
+def _dict(value: Mapping[str, Any] | None) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise TypeError(f"expected a mapping of names to values, got {type(value).__name__}")
+    return dict(value)
+
+
+def make_env(factory: str, kwargs: Mapping[str, Any] | None = None) -> MultiAgentEnv:
+    """The environment ``factory(**kwargs)``, ``factory`` naming a callable ``"module:name"``.
+
+    A PettingZoo ``ParallelEnv`` is wrapped in
+    :class:`~asf.envs.pettingzoo.ParallelEnvAdapter` (needs the ``pettingzoo`` extra).
+
+    Raises
+    ------
+    ValueError
+        If the callable cannot be found.
+    TypeError
+        If it does not return an environment asf can run.
+    """
+    fn = import_object(factory)
+    if not callable(fn):
+        raise ValueError(f"{factory!r} is not callable")
+    env = fn(**dict(kwargs or {}))
+    if isinstance(env, MultiAgentEnv):
+        return env
+    if hasattr(env, "possible_agents") and hasattr(env, "action_space"):
+        from asf.envs.pettingzoo import ParallelEnvAdapter
+
+        return ParallelEnvAdapter(env)
+    raise TypeError(
+        f"{factory!r} returned a {type(env).__name__}; expected an asf.envs.MultiAgentEnv or "
+        "a PettingZoo ParallelEnv"
+    )
 
 
 @attrs.frozen
@@ -95,15 +140,20 @@ class RunSpec:
     Parameters
     ----------
     world : str, optional
-        A name in :data:`asf.envs.WORLDS`. Exactly one of ``world`` and ``layout`` is given.
+        A name in :data:`asf.envs.WORLDS`. Exactly one of ``world``, ``layout`` and
+        ``env_factory`` is given.
     layout : str, optional
         An ASCII layout (:meth:`asf.envs.Layout.parse`).
     layout_file : str, optional
         Where ``layout`` came from (recorded in the results only).
-    method : str, default "asf"
-        One of :data:`asf.experiments.METHODS`.
-    params : Params
-        Learning and detector parameters.
+    env_factory : str, optional
+        ``"package.module:callable"`` returning the environment (see :func:`make_env`).
+    env_kwargs : mapping, optional
+        Keyword arguments of ``env_factory`` (plain data, so that results can record them).
+    method : str or Method, default "asf"
+        A registered method name, ``"package.module:name"``, or a :class:`Method`.
+    params : mapping, optional
+        Values of the method's parameters; the rest take the method's defaults.
     n_runs : int, default 25
     n_trials : int, default 100
         Learning trials per run.
@@ -122,8 +172,10 @@ class RunSpec:
     world: str | None = attrs.field(default=None, validator=_check_world)
     layout: str | None = None
     layout_file: str | None = None
-    method: str = attrs.field(default="asf", validator=_check_method)
-    params: Params = attrs.field(factory=Params, validator=attrs.validators.instance_of(Params))
+    env_factory: str | None = None
+    env_kwargs: dict[str, Any] = attrs.field(factory=dict, converter=_dict)
+    method: str | Method = attrs.field(default="asf", validator=_check_method)
+    params: dict[str, Any] = attrs.field(factory=dict, converter=_dict)
     n_runs: int = attrs.field(default=25, validator=positive_int("runs"))
     n_trials: int = attrs.field(default=100, validator=positive_int("trials"))
     seed: int = attrs.field(default=0, validator=positive_int("seed", 0))
@@ -133,25 +185,91 @@ class RunSpec:
     record_signals: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
 
     def __attrs_post_init__(self) -> None:
-        if (self.world is None) == (self.layout is None):
-            raise ValueError("give exactly one of a world name and a layout")
+        given = [self.world is not None, self.layout is not None, self.env_factory is not None]
+        if sum(given) != 1:
+            raise ValueError("give exactly one of a world name, a layout and an env factory")
+        if self.env_kwargs and self.env_factory is None:
+            raise ValueError("env_kwargs are the arguments of env_factory, which is not given")
+        self.resolved_params()  # unknown parameter names fail here, naming the method's
 
-    def make_env(self) -> GridWorld:
+    @property
+    def method_obj(self) -> Method:
+        """The :class:`Method` this spec runs."""
+        return get_method(self.method)
+
+    @property
+    def method_name(self) -> str:
+        """The name the method was asked for by (a registered name or ``module:name``)."""
+        return self.method if isinstance(self.method, str) else self.method.name
+
+    def resolved_params(self) -> dict[str, Any]:
+        """Every parameter of the method, given or default."""
+        return self.method_obj.resolve(self.params)
+
+    @property
+    def env_name(self) -> str:
+        """A short name of the environment: the world, the layout file's stem, the factory."""
+        if self.world is not None:
+            return self.world
+        if self.layout is not None:
+            return (
+                os.path.splitext(os.path.basename(self.layout_file))[0]
+                if self.layout_file
+                else "layout"
+            )
+        return str(self.env_factory).rpartition(":")[2]
+
+    def make_env(self) -> MultiAgentEnv:
         """A fresh environment of this configuration."""
         if self.world is not None:
             return world(self.world)
-        assert self.layout is not None
-        return GridWorld(self.layout)
+        if self.layout is not None:
+            return GridWorld(self.layout)
+        assert self.env_factory is not None
+        return make_env(self.env_factory, self.env_kwargs)
 
-    def all_params(self) -> dict[str, Any]:
-        """Every parameter the runs use, as stored in ``results.json``."""
+    def env_config(self) -> dict[str, Any]:
+        """The environment as an experiment file names it."""
+        if self.world is not None:
+            return {"world": self.world}
+        if self.layout is not None:
+            out: dict[str, Any] = {"grid": self.layout}
+            if self.layout_file is not None:
+                out["layout_file"] = self.layout_file
+            return out
+        return {"factory": self.env_factory, "kwargs": dict(self.env_kwargs)}
+
+    def run_settings(self) -> dict[str, Any]:
+        """The settings of the runs besides the method's parameters."""
         return {
-            **self.params.to_dict(),
+            "n_runs": self.n_runs,
             "n_trials": self.n_trials,
+            "seed": self.seed,
             "max_steps": self.max_steps,
             "greedy_cap": self.greedy_cap,
             "storage": self.storage,
             "record_signals": self.record_signals,
+        }
+
+    def all_params(self) -> dict[str, Any]:
+        """Every parameter the runs use, as stored in ``results.json``'s ``params``."""
+        settings = self.run_settings()
+        del settings["n_runs"], settings["seed"]
+        return {**self.resolved_params(), **settings}
+
+    def config(self) -> dict[str, Any]:
+        """The full resolved configuration, as plain data (``results.json``'s ``config``)."""
+        method = self.method_obj
+        return {
+            "env": self.env_config(),
+            "method": {"name": self.method_name, **method.describe(self.params)},
+            "params": self.resolved_params(),
+            "run": self.run_settings(),
+            "versions": {
+                "asf": __version__,
+                "numpy": np.__version__,
+                "python": platform.python_version(),
+            },
         }
 
 
@@ -214,49 +332,79 @@ def _recording_detector(det: Any) -> ConvergenceDetector:
 
 
 def _attach_recorders(
-    agents: Sequence[Agent], spec: RunSpec, env: GridWorld
+    agents: Sequence[Agent], spec: RunSpec, env: MultiAgentEnv
 ) -> list[SignalRecorder]:
     """Give every agent a recording ΔQ detector configured as ASF's.
 
-    Baseline agents (whose focus never expands) get ASF's detector too: its verdicts are declined
-    by the focus, so learning is unchanged and the signals show what ASF would have seen.
+    Agents whose focus never expands get ASF's detector (with ASF's defaults, and the spec's
+    values of parameters ASF shares) as an observer: its verdicts are declined by the focus, so
+    learning is unchanged and the signals show what ASF would have seen.
     """
-    asf_detectors = (
-        [ag.detector for ag in agents]
-        if spec.method == "asf"
-        else [ag.detector for ag in make_agents(env, "asf", spec.params)]
-    )
+    own = [ag.detector for ag in agents]
+    if all(hasattr(d, "record") and hasattr(d, "samples") for d in own):
+        detectors = own
+    else:
+        asf = get_method("asf")
+        names = {mp.name for mp in asf.parameters()}
+        shared = {k: v for k, v in spec.resolved_params().items() if k in names}
+        detectors = [ag.detector for ag in asf.make_agents(env, shared)]
     recorders = []
-    for ag, det in zip(agents, asf_detectors, strict=True):
-        if spec.method != "asf" and not ag.focus.exhausted:
-            raise ValueError(f"cannot record signals for method {spec.method!r}")
+    for ag, det in zip(agents, detectors, strict=True):
+        if det is not ag.detector and not ag.focus.exhausted:
+            raise ValueError(
+                f"cannot record signals for method {spec.method_name!r}: its detector does not "
+                "record and its focus expands"
+            )
         rec = SignalRecorder(_recording_detector(det), ag)
         ag.detector = rec
         recorders.append(rec)
     return recorders
 
 
-def prepare(spec: RunSpec) -> tuple[GridWorld, list[Agent]]:
+def _check_size(spec: RunSpec, env: MultiAgentEnv) -> None:
+    if spec.storage != "dense":
+        return
+    joint = math.prod(env.state_sizes) * max(env.n_actions)
+    if joint <= DENSE_LIMIT:
+        return
+    probe = spec.method_obj.make_agents(env, spec.params, storage="lazy")
+    if all(ag.focus.exhausted for ag in probe) and all(
+        ag.learner.table.n_entries <= DENSE_LIMIT for ag in probe
+    ):
+        return
+    raise ValueError(
+        f"the joint Q-table of this environment has {joint:,} entries per agent, more than "
+        f"dense storage allows ({DENSE_LIMIT:,}); use storage 'lazy' or a smaller environment"
+    )
+
+
+def prepare(spec: RunSpec) -> tuple[MultiAgentEnv, list[Agent]]:
     """Build the environment and agents of ``spec`` (what every run starts from).
 
     Call it before launching runs: it raises the ``ValueError``/``TypeError`` that a bad
     configuration would raise in every run, and refuses dense tables too large for memory.
     """
     env = spec.make_env()
-    if spec.storage == "dense" and spec.method != "single":
-        joint = math.prod(env.state_sizes) * max(env.n_actions)
-        if joint > DENSE_LIMIT:
-            raise ValueError(
-                f"the joint Q-table of this layout has {joint:,} entries per agent, more than "
-                f"dense storage allows ({DENSE_LIMIT:,}); use storage 'lazy' or a smaller layout"
-            )
-    agents = make_agents(env, spec.method, spec.params, storage=cast(Storage, spec.storage))
+    _check_size(spec, env)
+    agents = spec.method_obj.make_agents(env, spec.params, storage=spec.storage)
     if spec.record_signals:
         _attach_recorders(agents, spec, env)
     return env, agents
 
 
-def run_one(spec: RunSpec, run: int) -> RunRecord:
+def _greedy_dict(rec: TrialRecord | None) -> dict[str, Any] | None:
+    if rec is None:
+        return None
+    return {
+        "steps": rec.steps,
+        "returns": list(rec.returns),
+        "reached": list(rec.reached),
+        "success": rec.success,
+        "collisions": rec.collisions,
+    }
+
+
+def run_one(spec: RunSpec, run: int, callbacks: Sequence[Callback] = ()) -> RunRecord:
     """Run ``run`` (from 0) of ``spec``."""
     env, agents = prepare(spec)
     seed = run_seed(spec.seed, run)
@@ -267,6 +415,7 @@ def run_one(spec: RunSpec, run: int) -> RunRecord:
         np.random.default_rng(seed),
         max_steps=spec.max_steps,
         greedy_cap=spec.greedy_cap,
+        callbacks=callbacks,
     )
     signals = None
     if spec.record_signals:
@@ -281,11 +430,23 @@ def run_one(spec: RunSpec, run: int) -> RunRecord:
         q_entries=list(res.q_entries),
         greedy_steps=res.greedy_steps,
         signals=signals,
+        returns_per_trial=[list(r) for r in res.returns_per_trial],
+        reached_per_trial=[list(r) for r in res.reached_per_trial],
+        collisions_per_trial=(
+            None if res.collisions_per_trial is None else list(res.collisions_per_trial)
+        ),
+        greedy=_greedy_dict(res.greedy),
     )
 
 
-def _task(job: tuple[RunSpec, int]) -> RunRecord:
-    return run_one(*job)
+def _task(job: tuple[int, RunSpec, int]) -> tuple[int, RunRecord]:
+    i, spec, r = job
+    return i, run_one(spec, r)
+
+
+def _worker_init() -> None:
+    # The main process alone handles Ctrl-C; it stops the workers (Pool.terminate).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def available_cpus() -> int:
@@ -296,10 +457,28 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
+class RunsInterrupted(KeyboardInterrupt):
+    """Raised by :func:`run_many` on Ctrl-C; ``records`` holds every run that finished.
+
+    Attributes
+    ----------
+    records : list of list of RunRecord
+        ``records[i]``: the finished runs of ``specs[i]``, in run order (maybe with gaps).
+    complete : list of bool
+        Whether every run of ``specs[i]`` finished.
+    """
+
+    def __init__(self, records: list[list[RunRecord]], complete: list[bool]) -> None:
+        super().__init__("interrupted")
+        self.records = records
+        self.complete = complete
+
+
 def run_many(
     specs: Sequence[RunSpec],
     workers: int = 1,
     on_done: Callable[[int, list[RunRecord]], None] | None = None,
+    on_run: Callable[[int, RunRecord], None] | None = None,
 ) -> list[list[RunRecord]]:
     """Every run of every spec; ``workers > 1`` uses that many processes.
 
@@ -311,61 +490,97 @@ def run_many(
         start with the platform's default method; where that is "spawn" or "forkserver" (macOS,
         Windows, Python >= 3.14), call this from under ``if __name__ == "__main__":``.
     on_done : callable, optional
-        Called as ``on_done(i, records)`` as soon as every run of ``specs[i]`` is done, in order.
+        Called as ``on_done(i, records)`` as soon as every run of ``specs[i]`` is done.
+    on_run : callable, optional
+        Called as ``on_run(i, record)`` after every finished run (progress).
 
     Returns
     -------
     list of list of RunRecord
         ``out[i][r]`` is run ``r`` of ``specs[i]``.
+
+    Raises
+    ------
+    RunsInterrupted
+        On Ctrl-C (``KeyboardInterrupt``): the workers are stopped and the exception carries
+        the runs that finished.
     """
     positive_int("workers")(None, None, workers)
-    jobs = [(spec, r) for spec in specs for r in range(spec.n_runs)]
-    out: list[list[RunRecord]] = [[] for _ in specs]
+    jobs = [(i, spec, r) for i, spec in enumerate(specs) for r in range(spec.n_runs)]
+    got: list[dict[int, RunRecord]] = [{} for _ in specs]
 
-    def collect(records: Any) -> None:
-        i = 0
-        for rec in records:
-            while len(out[i]) == specs[i].n_runs:
-                i += 1
-            out[i].append(rec)
-            if len(out[i]) == specs[i].n_runs and on_done is not None:
-                on_done(i, out[i])
+    def collect(i: int, rec: RunRecord) -> None:
+        got[i][rec.run] = rec
+        if on_run is not None:
+            on_run(i, rec)
+        if len(got[i]) == specs[i].n_runs and on_done is not None:
+            on_done(i, [got[i][r] for r in range(specs[i].n_runs)])
 
-    if workers == 1 or len(jobs) <= 1:
-        collect(map(_task, jobs))
-        return out
-    n = min(workers, len(jobs))
-    chunk = max(1, len(jobs) // (4 * n))
-    with ProcessPoolExecutor(n) as pool:
-        collect(pool.map(_task, jobs, chunksize=chunk))
-    return out
+    def ordered() -> list[list[RunRecord]]:
+        return [[g[r] for r in sorted(g)] for g in got]
+
+    try:
+        if workers == 1 or len(jobs) <= 1:
+            for job in jobs:
+                collect(*_task(job))
+        else:
+            n = min(workers, len(jobs))
+            pool = multiprocessing.get_context().Pool(n, initializer=_worker_init)
+            try:
+                for i, rec in pool.imap_unordered(_task, jobs, chunksize=1):
+                    collect(i, rec)
+            except BaseException:
+                pool.terminate()
+                raise
+            else:
+                pool.close()
+            finally:
+                pool.join()
+    except KeyboardInterrupt:
+        done = ordered()
+        complete = [len(d) == s.n_runs for d, s in zip(done, specs, strict=True)]
+        log.info("interrupted: %d runs had finished", sum(len(d) for d in done))
+        raise RunsInterrupted(done, complete) from None
+    return ordered()
 
 
-def make_results(spec: RunSpec, records: Sequence[RunRecord]) -> Results:
-    """The :class:`Results` of ``spec`` from its run records."""
+def make_results(spec: RunSpec, records: Sequence[RunRecord], *, partial: bool = False) -> Results:
+    """The :class:`Results` of ``spec`` from its run records.
+
+    With ``partial=True`` the records may be fewer than ``spec.n_runs`` (an interrupted
+    command); the file says so.
+    """
     env, agents = prepare(spec)
-    layout = env.layout.render()
+    layout = env.layout.render() if isinstance(env, GridWorld) else None
+    info: dict[str, Any] = {
+        "type": class_path(type(env)),
+        "n_agents": env.n_agents,
+        "state_sizes": list(env.state_sizes),
+        "n_actions": list(env.n_actions),
+    }
+    if isinstance(env, GridWorld):
+        info.update(
+            height=env.layout.height,
+            width=env.layout.width,
+            step_reward=env.step_reward,
+            collision_reward=env.collision_reward,
+            goal_reward=env.goal_reward,
+            block_other_goals=env.block_other_goals,
+        )
+    method = spec.method_obj
     return Results(
         world=spec.world,
-        layout=layout,
-        layout_file=spec.layout_file if spec.world is None else None,
-        method=spec.method,
-        method_description=METHODS[spec.method],
+        layout=layout,  # type: ignore[arg-type]
+        layout_file=spec.layout_file if spec.layout is not None else None,
+        method=spec.method_name,
+        method_description=method.description,
         params=spec.all_params(),
         seed=spec.seed,
         seed_derivation=SEED_DERIVATION,
-        env={
-            "type": type(env).__name__,
-            "height": env.layout.height,
-            "width": env.layout.width,
-            "n_agents": env.n_agents,
-            "state_sizes": list(env.state_sizes),
-            "n_actions": list(env.n_actions),
-            "step_reward": env.step_reward,
-            "collision_reward": env.collision_reward,
-            "goal_reward": env.goal_reward,
-            "block_other_goals": env.block_other_goals,
-        },
+        env=info,
         q_entries_initial=[ag.learner.table.n_entries for ag in agents],
         runs=list(records),
+        config=spec.config(),
+        partial=partial or len(records) != spec.n_runs,
+        n_runs_planned=spec.n_runs,
     )

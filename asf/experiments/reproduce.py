@@ -7,18 +7,19 @@ interrupted or failed reproduction leaves the output folder as it was.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import attrs
 
 from asf.envs import PAPER_WORLDS
-from asf.experiments.methods import Params
-from asf.experiments.parallel import RunSpec, make_results, prepare, run_many
+from asf.experiments.parallel import RunsInterrupted, RunSpec, make_results, prepare, run_many
 from asf.experiments.results import Results, RunRecord, write_results, write_text_atomic
 from asf.experiments.summary import METHOD_ORDER, summary_markdown
 
@@ -76,7 +77,7 @@ def reproduce_specs(
     n_runs: int = 25,
     n_trials: int = 100,
     seed: int = 0,
-    params: Params | None = None,
+    params: Mapping[str, Any] | None = None,
     max_steps: int = 1000,
     greedy_cap: int = 100,
     storage: str = "dense",
@@ -86,7 +87,7 @@ def reproduce_specs(
     Single-agent runs on the worlds of Figure 1 and every ASF-Q run record the ΔQ detector's
     signals (recording does not change a run).
     """
-    p = params if params is not None else Params()
+    p = dict(params or {})
     return [
         RunSpec(
             world=w,
@@ -111,7 +112,9 @@ def reproduce_paper(
     *,
     workers: int = 1,
     command: str = "",
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] | None = None,
+    on_run: Callable[[int, RunRecord], None] | None = None,
+    formats: Sequence[str] = ("png",),
 ) -> Reproduction:
     """Run the paper's experiments and write every output into ``out``.
 
@@ -128,8 +131,12 @@ def reproduce_paper(
         Worker processes.
     command : str
         The command line, quoted in summary.md.
-    log : callable
-        Receives progress lines.
+    log : callable, optional
+        Receives a line as each configuration finishes (default: the ``asf`` logger, INFO).
+    on_run : callable, optional
+        Called as ``on_run(i, record)`` after every finished run (progress).
+    formats : sequence of str, default ("png",)
+        Formats of the figures, among ``"png"``, ``"svg"``, ``"pdf"``.
 
     Returns
     -------
@@ -142,7 +149,13 @@ def reproduce_paper(
         If matplotlib is missing (checked before any run).
     ValueError, TypeError
         If a configuration is invalid (checked before any run).
+    RunsInterrupted
+        On Ctrl-C: the results of every configuration that finished are in ``out``, those of
+        the interrupted ones with their finished runs, marked ``"partial": true``; no figures
+        and no summary.
     """
+    if log is None:
+        log = logging.getLogger("asf").info
     from asf.experiments import plots
 
     plots.require_matplotlib()
@@ -151,7 +164,7 @@ def reproduce_paper(
         prepare(spec)
         if spec.world is None:
             raise ValueError("reproduce runs named worlds only")
-    keys = [(spec.world or "", spec.method) for spec in specs]
+    keys = [(spec.world or "", spec.method_name) for spec in specs]
     missing = [w for w in FIGURE1_WORLDS if (w, "single") not in keys]
     if missing:
         raise ValueError(f"figure 1 needs single-agent runs on worlds {', '.join(missing)}")
@@ -171,20 +184,30 @@ def reproduce_paper(
             spec = specs[i]
             res = make_results(spec, records)
             results[keys[i]] = res
-            files.append(write_results(tmp / f"results-{spec.world}-{spec.method}.json", res))
+            files.append(write_results(tmp / f"results-{spec.world}-{spec.method_name}.json", res))
             exp = sum(bool(r.expansions) for r in res.runs)
             total = sum(sum(r.steps_per_trial) for r in res.runs) / res.n_runs
             log(
-                f"world {spec.world}, {spec.method:6s}: {res.n_runs} runs, mean total steps "
+                f"world {spec.world}, {spec.method_name:6s}: {res.n_runs} runs, mean total steps "
                 f"{total:.0f}, expanded in {exp}, {time.perf_counter() - start:.1f} s"
             )
 
-        run_many(specs, workers, done)
+        try:
+            run_many(specs, workers, done, on_run)
+        except RunsInterrupted as stop:
+            for i, (spec, recs) in enumerate(zip(specs, stop.records, strict=True)):
+                if not stop.complete[i] and recs:
+                    res = make_results(spec, recs, partial=True)
+                    name = f"results-{spec.world}-{spec.method_name}.json"
+                    files.append(write_results(tmp / name, res))
+            out.mkdir(parents=True, exist_ok=True)
+            for f in files:
+                os.replace(f, out / f.name)
+            raise
         ordered = {k: results[k] for k in keys}
-        files.append(
-            plots.figure1({w: ordered[w, "single"] for w in FIGURE1_WORLDS}, tmp / "figure1.png")
-        )
-        files.append(plots.figure3(ordered, tmp / "figure3.png"))
+        fig1 = plots.figure1({w: ordered[w, "single"] for w in FIGURE1_WORLDS})
+        files += plots.save_figure(fig1, tmp / "figure1", list(formats))
+        files += plots.save_figure(plots.figure3(ordered), tmp / "figure3", list(formats))
         text = summary_markdown(ordered, command=command, figures=FIGURE_CAPTIONS)
         files.append(write_text_atomic(tmp / "summary.md", text))
         out.mkdir(parents=True, exist_ok=True)

@@ -51,7 +51,9 @@ __all__ = [
 #: Value of the ``format`` field of every results file.
 FORMAT = "asf-results"
 #: Version of the format; bumped when a field changes meaning or disappears.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this asf reads (version 1 files lack returns, goals, collisions and the config).
+READABLE_VERSIONS = (1, 2)
 #: Columns of a recorded detector signal (``runs[].signals[agent]``), in order.
 SIGNAL_COLUMNS = ("agent_step", "trial", "segment", "index", "mean", "diff", "fired")
 
@@ -82,6 +84,16 @@ class RunRecord:
     signals : list[dict] or None
         Per agent, the convergence detector's recorded signals as columns :data:`SIGNAL_COLUMNS`
         (``None`` unless recording was asked for).
+    returns_per_trial : list[list[float]] or None
+        ``[trial][agent]``: each agent's return (sum of rewards) in each learning trial
+        (``None`` in files of format version 1).
+    reached_per_trial : list[list[bool]] or None
+        ``[trial][agent]``: whether each agent reached its goal in each learning trial.
+    collisions_per_trial : list[int] or None
+        Collisions per learning trial, where the environment reports them.
+    greedy : dict or None
+        The greedy evaluation trial: ``{"steps", "returns", "reached", "success",
+        "collisions"}``; ``success`` means every agent reached its goal.
     """
 
     run: int
@@ -91,6 +103,10 @@ class RunRecord:
     q_entries: list[int]
     greedy_steps: int | None
     signals: list[dict[str, list[Any]]] | None = None
+    returns_per_trial: list[list[float]] | None = None
+    reached_per_trial: list[list[bool]] | None = None
+    collisions_per_trial: list[int] | None = None
+    greedy: dict[str, Any] | None = None
 
     @property
     def first_expansion_trial(self) -> int | None:
@@ -136,6 +152,15 @@ class Results:
         In run order.
     asf_version : str
         Version of asf that wrote the file.
+    config : dict
+        The full resolved configuration: the environment, the method's components with their
+        classes and parameters, the run settings, and the versions of asf, numpy and Python
+        (empty in files of format version 1). ``asf.experiments.experiment_toml`` turns it
+        into the experiment file that repeats the runs.
+    partial : bool
+        ``True`` if the command was interrupted: ``runs`` holds only the runs that finished.
+    n_runs_planned : int or None
+        Runs asked for (differs from ``n_runs`` only in a partial file).
     """
 
     world: str | None
@@ -150,6 +175,9 @@ class Results:
     q_entries_initial: list[int]
     runs: list[RunRecord]
     asf_version: str = __version__
+    config: dict[str, Any] = attrs.field(factory=dict)
+    partial: bool = False
+    n_runs_planned: int | None = None
 
     @property
     def name(self) -> str:
@@ -179,6 +207,9 @@ class Results:
             "n_runs": self.n_runs,
             "env": dict(self.env),
             "q_entries_initial": list(self.q_entries_initial),
+            "partial": self.partial,
+            "n_runs_planned": self.n_runs if self.n_runs_planned is None else self.n_runs_planned,
+            "config": dict(self.config),
             "runs": [r.to_dict() for r in self.runs],
         }
 
@@ -195,6 +226,14 @@ class Results:
                 q_entries=list(r["q_entries"]),
                 greedy_steps=r["greedy_steps"],
                 signals=None if r.get("signals") is None else [dict(s) for s in r["signals"]],
+                returns_per_trial=_copy_rows(r.get("returns_per_trial")),
+                reached_per_trial=_copy_rows(r.get("reached_per_trial")),
+                collisions_per_trial=(
+                    None
+                    if r.get("collisions_per_trial") is None
+                    else list(r["collisions_per_trial"])
+                ),
+                greedy=None if r.get("greedy") is None else dict(r["greedy"]),
             )
             for r in doc["runs"]
         ]
@@ -211,7 +250,14 @@ class Results:
             q_entries_initial=list(doc["q_entries_initial"]),
             runs=runs,
             asf_version=doc["asf_version"],
+            config=dict(doc.get("config") or {}),
+            partial=bool(doc.get("partial", False)),
+            n_runs_planned=doc.get("n_runs_planned"),
         )
+
+
+def _copy_rows(rows: Any) -> Any:
+    return None if rows is None else [list(r) for r in rows]
 
 
 # --- validation ------------------------------------------------------------------------------
@@ -315,11 +361,12 @@ def validate_results(doc: Any) -> None:
     if _need(doc, "format", "results") != FORMAT:
         raise _fail("format", repr(FORMAT), doc["format"])
     version = _int(_need(doc, "format_version", "results"), "format_version")
-    if version != FORMAT_VERSION:
-        raise _fail("format_version", f"{FORMAT_VERSION} (this asf reads only that)", version)
+    if version not in READABLE_VERSIONS:
+        allowed = " or ".join(map(str, READABLE_VERSIONS))
+        raise _fail("format_version", f"{allowed} (the versions this asf reads)", version)
     _str(_need(doc, "asf_version", "results"), "asf_version")
     world = _str(_need(doc, "world", "results"), "world", optional=True)
-    _str(_need(doc, "layout", "results"), "layout")
+    _str(_need(doc, "layout", "results"), "layout", optional=version >= 2)
     layout_file = _str(_need(doc, "layout_file", "results"), "layout_file", optional=True)
     if world is not None and layout_file is not None:
         raise ResultsFormatError("results: 'world' and 'layout_file' cannot both be set")
@@ -338,11 +385,26 @@ def validate_results(doc: Any) -> None:
     n_runs = _int(_need(doc, "n_runs", "results"), "n_runs", 0)
     if n_runs != len(runs):
         raise ResultsFormatError(f"n_runs is {n_runs} but runs has {len(runs)} entries")
+    partial = False
+    if version >= 2:
+        partial = _need(doc, "partial", "results")
+        if not isinstance(partial, bool):
+            raise _fail("partial", "true or false", partial)
+        planned = _int(_need(doc, "n_runs_planned", "results"), "n_runs_planned", 0)
+        if planned < n_runs or (planned != n_runs and not partial):
+            raise _fail("n_runs_planned", f"n_runs ({n_runs}) unless partial", planned)
+        _dict(_need(doc, "config", "results"), "config")
+    previous = -1
     for i, run in enumerate(runs):
         where = f"runs[{i}]"
         run = _dict(run, where)
-        if _int(_need(run, "run", where), f"{where}.run", 0) != i:
+        index = _int(_need(run, "run", where), f"{where}.run", 0)
+        if partial:
+            if index <= previous:
+                raise _fail(f"{where}.run", f"more than {previous} (runs are in order)", index)
+        elif index != i:
             raise _fail(f"{where}.run", f"{i} (runs are in order)", run["run"])
+        previous = index
         _int(_need(run, "seed", where), f"{where}.seed", 0)
         steps = _ints(_need(run, "steps_per_trial", where), f"{where}.steps_per_trial", 1)
         if len(steps) != n_trials:
@@ -364,6 +426,8 @@ def validate_results(doc: Any) -> None:
                 raise _fail(f"{ew}.trial", f"a trial in 1..{n_trials}", e["trial"])
             _dict(_need(e, "added", ew), f"{ew}.added")
             _str(_need(e, "reason", ew), f"{ew}.reason")
+        if version >= 2:
+            _validate_v2_run(run, where, n_trials, n_agents)
         signals = run.get("signals")
         if signals is not None:
             sigs = _list(signals, f"{where}.signals")
@@ -371,6 +435,54 @@ def validate_results(doc: Any) -> None:
                 raise _fail(f"{where}.signals", f"{n_agents} entries (env.n_agents)", sigs)
             for a, sig in enumerate(sigs):
                 _validate_signal(sig, f"{where}.signals[{a}]", n_trials)
+
+
+def _validate_v2_run(run: Mapping[str, Any], where: str, n_trials: int, n_agents: int) -> None:
+    for key, check, what in (
+        ("returns_per_trial", _is_num, "a finite number"),
+        ("reached_per_trial", lambda v: isinstance(v, bool), "true or false"),
+    ):
+        rows = _list(_need(run, key, where), f"{where}.{key}")
+        if len(rows) != n_trials:
+            raise _fail(f"{where}.{key}", f"{n_trials} entries (params.n_trials)", rows)
+        for t, row in enumerate(rows):
+            row = _list(row, f"{where}.{key}[{t}]")
+            if len(row) != n_agents:
+                raise _fail(f"{where}.{key}[{t}]", f"{n_agents} entries (env.n_agents)", row)
+            for a, v in enumerate(row):
+                if not check(v):
+                    raise _fail(f"{where}.{key}[{t}][{a}]", what, v)
+    hits = _need(run, "collisions_per_trial", where)
+    if hits is not None:
+        hits = _ints(hits, f"{where}.collisions_per_trial", 0)
+        if len(hits) != n_trials:
+            raise _fail(f"{where}.collisions_per_trial", f"{n_trials} entries", hits)
+    greedy = _need(run, "greedy", where)
+    if greedy is not None:
+        gw = f"{where}.greedy"
+        greedy = _dict(greedy, gw)
+        steps = _int(_need(greedy, "steps", gw), f"{gw}.steps", 1)
+        success = _need(greedy, "success", gw)
+        if not isinstance(success, bool):
+            raise _fail(f"{gw}.success", "true or false", success)
+        rets = _list(_need(greedy, "returns", gw), f"{gw}.returns")
+        reached = _list(_need(greedy, "reached", gw), f"{gw}.reached")
+        if len(rets) != n_agents or not all(_is_num(v) for v in rets):
+            raise _fail(f"{gw}.returns", f"{n_agents} finite numbers", rets)
+        if len(reached) != n_agents or not all(isinstance(v, bool) for v in reached):
+            raise _fail(f"{gw}.reached", f"{n_agents} booleans", reached)
+        if success != all(reached):
+            raise _fail(f"{gw}.success", "whether every agent reached its goal", success)
+        c = _need(greedy, "collisions", gw)
+        if c is not None:
+            _int(c, f"{gw}.collisions", 0)
+        expected = steps if success else None
+        if run["greedy_steps"] != expected:
+            raise _fail(
+                f"{where}.greedy_steps",
+                f"{expected} (greedy.steps if success)",
+                run["greedy_steps"],
+            )
 
 
 # --- writing and reading ---------------------------------------------------------------------

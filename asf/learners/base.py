@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Sequence
+from typing import Any
 
+from asf.components import BuildContext
 from asf.qtable import QTable, Refinement
 from asf.stats import UpdateStats
 
@@ -43,6 +45,16 @@ class TabularLearner(abc.ABC):
     n_actions: int
     #: The Q-table; replaced by :meth:`refine`.
     table: QTable
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, **params: Any) -> TabularLearner:
+        """Build the learner of agent ``ctx.agent`` for a method (see :mod:`asf.components`).
+
+        The default calls ``cls(ctx.focus.n_keys, ctx.n_actions, **params)``: the learner is
+        built after the focus, over the focus's keys. ``params`` are the values of the
+        parameters the class declares.
+        """
+        return cls(ctx.need_focus().n_keys, ctx.n_actions, **params)  # type: ignore[call-arg]
 
     @abc.abstractmethod
     def values(self, key: int) -> Sequence[float]:

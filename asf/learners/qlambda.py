@@ -11,6 +11,7 @@ import attrs
 import numpy as np
 
 from asf._validate import in_closed, in_half_open, in_open_closed, one_of
+from asf.components import BuildContext, param
 from asf.learners.base import TabularLearner
 from asf.qtable import QTable, Refinement, Storage, make_table
 from asf.stats import UpdateStats
@@ -95,17 +96,33 @@ class QLambda(TabularLearner):
 
     n_keys: int = attrs.field(kw_only=False)
     n_actions: int = attrs.field(kw_only=False)
-    alpha: float = attrs.field(default=0.3, validator=in_open_closed("alpha", 0.0, 1.0))
-    gamma: float = attrs.field(default=0.95, validator=in_closed("gamma", 0.0, 1.0))
-    lam: float = attrs.field(default=0.5, validator=in_closed("lam", 0.0, 1.0))
-    trace: Literal["replacing", "accumulating"] = attrs.field(
-        default="replacing", validator=one_of("trace", ("replacing", "accumulating"))
+    alpha: float = param(
+        0.3, validator=in_open_closed("alpha", 0.0, 1.0), help="learning rate α, in (0, 1]"
     )
-    watkins: bool = attrs.field(default=True, validator=attrs.validators.instance_of(bool))
-    trace_cutoff: float = attrs.field(
-        default=1e-4, validator=in_half_open("trace_cutoff", 0.0, 1.0)
+    gamma: float = param(
+        0.95, validator=in_closed("gamma", 0.0, 1.0), help="discount factor γ, in [0, 1]"
     )
-    initial: float = attrs.field(default=0.0, converter=_initial_value)
+    lam: float = param(
+        0.5, validator=in_closed("lam", 0.0, 1.0), help="eligibility-trace decay λ, in [0, 1]"
+    )
+    trace: Literal["replacing", "accumulating"] = param(
+        "replacing",
+        validator=one_of("trace", ("replacing", "accumulating")),
+        help="eligibility traces: replacing or accumulating",
+    )
+    watkins: bool = param(
+        True,
+        validator=attrs.validators.instance_of(bool),
+        help="Watkins's Q(λ): cut traces after an exploratory action",
+    )
+    trace_cutoff: float = param(
+        1e-4,
+        validator=in_half_open("trace_cutoff", 0.0, 1.0),
+        help="eligibility traces below this are dropped, in [0, 1)",
+    )
+    initial: float = param(
+        0.0, converter=_initial_value, help="initial Q-value of every entry (a finite number)"
+    )
     storage: Storage = attrs.field(default="dense", validator=one_of("storage", ("dense", "lazy")))
     record_by_state: bool = attrs.field(default=False)
     state_of_key: object = attrs.field(default=None, repr=False)
@@ -118,6 +135,25 @@ class QLambda(TabularLearner):
     # Updates since start_trial. A one-element list, not an int attribute: assigning attributes of
     # a validated attrs class goes through a Python-level __setattr__ (~0.35 us), too slow per step.
     _trial_step: list[int] = attrs.field(init=False, factory=lambda: [0], repr=False)
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, **params: Any) -> QLambda:
+        """The learner of ``ctx.agent`` over its focus's keys, with the run's storage.
+
+        It records per-state statistics when the detector reads them
+        (``ctx.detector.wants_state_stats``) and counts visits when the focus contracts.
+        """
+        focus = ctx.need_focus()
+        by_state = bool(getattr(ctx.detector, "wants_state_stats", False))
+        return cls(
+            focus.n_keys,
+            ctx.n_actions,
+            storage=ctx.storage,  # type: ignore[arg-type]
+            record_by_state=by_state,
+            state_of_key=focus.local_state if by_state else None,
+            count_visits=focus.contracts,
+            **params,
+        )
 
     def __attrs_post_init__(self) -> None:
         if self.record_by_state and not callable(self.state_of_key):

@@ -55,7 +55,10 @@ from collections import deque
 from collections.abc import Sequence
 from typing import Any, Literal
 
-from asf._validate import in_closed, in_open_closed, positive_int
+import attrs
+
+from asf._validate import in_closed, in_open_closed, one_of, positive_int
+from asf.components import param
 from asf.stats import UpdateStats, Verdict
 from asf.strategies.base import JointState
 from asf.strategies.component import ComponentFocus, FocusMap, MapRefinement
@@ -130,6 +133,64 @@ class AgentwiseFocus(ComponentFocus):
     """
 
     observes = True
+
+    @attrs.frozen
+    class Params:
+        """The parameters a method exposes (:mod:`asf.components`); see the class's."""
+
+        signal: str = param(
+            "reward",
+            validator=one_of("signal", ("reward", "td")),
+            choices=("reward", "td"),
+            help="what relevance explains: the immediate reward or the TD error of each update",
+        )
+        control_time: bool = param(
+            True,
+            validator=attrs.validators.instance_of(bool),
+            help="score by the smaller of the overall and the same-step shares",
+        )
+        min_df: int = param(
+            30,
+            validator=positive_int("min_df", 1),
+            help="an analysis with fewer within-group degrees of freedom is no evidence",
+        )
+        window: int | None = param(
+            4096,
+            validator=attrs.validators.optional(positive_int("window", 1)),
+            help="updates the relevance statistics cover; none: all since the last expansion",
+        )
+        min_samples: int = param(
+            32,
+            validator=positive_int("min_samples", 1),
+            help="fewer recorded updates in the verdict's states: decline",
+        )
+        min_relevance: float = param(
+            0.05,
+            validator=in_closed("min_relevance", 0.0, 1.0),
+            help="smallest relevance score for which an agent is added, in [0, 1]",
+        )
+        significance: float = param(
+            0.001,
+            validator=in_open_closed("significance", 0.0, 1.0),
+            help="largest p-value for which an agent is added, in (0, 1]",
+        )
+        fallback: str = param(
+            "first",
+            validator=one_of("fallback", ("first", "decline")),
+            choices=("first", "decline"),
+            help="on a verdict with nothing observed since the last expansion: add the first "
+            "other agent, or decline",
+        )
+        localise: bool = param(
+            True,
+            validator=attrs.validators.instance_of(bool),
+            help="add the agent only in the verdict's states (false: everywhere)",
+        )
+        recheck: int = param(
+            256,
+            validator=positive_int("recheck", 1),
+            help="updates between re-scoring a declined verdict",
+        )
 
     def __init__(
         self,

@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Mapping, Sequence
+from typing import Any
 
+from asf.components import BuildContext
 from asf.qtable import QTable, Refinement
 from asf.stats import UpdateStats, Verdict
 
@@ -58,6 +60,16 @@ class StateFocus(abc.ABC):
     #: ``True`` in a subclass that may drop dimensions again (:meth:`contraction`); the agent then
     #: asks it between trials.
     contracts: bool = False
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, **params: Any) -> StateFocus:
+        """Build the focus of agent ``ctx.agent`` for a method (see :mod:`asf.components`).
+
+        The default calls ``cls(ctx.agent, ctx.sizes, **params)``; override it when the focus
+        needs more of its context (a grid-aware focus reads ``ctx.env``). ``params`` are the
+        values of the parameters the class declares (its nested ``Params`` attrs class).
+        """
+        return cls(ctx.agent, ctx.sizes, **params)  # type: ignore[call-arg]
 
     @abc.abstractmethod
     def key(self, joint: JointState) -> int:

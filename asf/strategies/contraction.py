@@ -9,9 +9,14 @@ there.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Mapping, Sequence
+from typing import Any
+
+import attrs
 
 from asf._validate import positive_int
+from asf.components import BuildContext, param
 from asf.qtable import QTable, Refinement
 from asf.stats import UpdateStats, Verdict
 from asf.strategies.base import JointState, StateFocus
@@ -61,6 +66,38 @@ class ContractingFocus(StateFocus):
     """
 
     contracts = True
+
+    @attrs.frozen
+    class Params:
+        """The parameters a method exposes (:mod:`asf.components`)."""
+
+        min_visits: int = param(
+            10,
+            validator=positive_int("min_visits"),
+            help="updates a key needs to count as evidence",
+        )
+        min_children: int = param(
+            2,
+            validator=positive_int("min_children"),
+            help="keys of a state that must count as evidence before it may contract",
+        )
+        every: int = param(1, validator=positive_int("every"), help="check every this many trials")
+
+    @classmethod
+    def from_context(
+        cls,
+        ctx: BuildContext,
+        *,
+        inner: type | str = "asf.strategies.paper:OneLeapFocus",
+        **params: Any,
+    ) -> ContractingFocus:
+        """Wrap the focus ``inner`` (a :class:`ComponentFocus` class, or its ``"module:Name"``),
+        built from the same context with its own defaults."""
+        if isinstance(inner, str):
+            module, _, name = inner.partition(":")
+            inner = getattr(importlib.import_module(module), name)
+        built = inner.from_context(ctx)  # type: ignore[union-attr]
+        return cls(built, **params)
 
     def __init__(
         self, inner: ComponentFocus, *, min_visits: int = 10, min_children: int = 2, every: int = 1

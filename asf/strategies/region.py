@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Callable, Iterable, Sequence
-from typing import Literal
+from typing import Any, Literal
 
+import attrs
+
+from asf._validate import one_of, positive_int
+from asf.components import BuildContext, param
 from asf.envs.gridworld import GridWorld, Layout
 from asf.stats import Verdict
 from asf.strategies.component import ComponentFocus, FocusMap
@@ -70,6 +74,41 @@ class RegionFocus(ComponentFocus):
     >>> f.key((4, 7)) == f.key((4, 2)), f.key((0, 7)) == f.key((0, 2))
     (False, True)
     """
+
+    @attrs.frozen
+    class Params:
+        """The parameters a method exposes (:mod:`asf.components`)."""
+
+        radius: int = param(
+            1,
+            validator=positive_int("radius", 0),
+            help="on grid worlds, a failing local state also expands the cells within this "
+            "many moves; 0: the failing states only",
+        )
+        unlocalised: str = param(
+            "all",
+            validator=one_of("unlocalised", ("all", "decline")),
+            choices=("all", "decline"),
+            help="a verdict naming no states expands every state (all) or nothing (decline)",
+        )
+        grow: bool = param(
+            True,
+            validator=attrs.validators.instance_of(bool),
+            help="a named state that already sees the others still grows its neighbourhood",
+        )
+
+    @classmethod
+    def from_context(cls, ctx: BuildContext, *, radius: int = 1, **params: Any) -> RegionFocus:
+        """The region focus of ``ctx.agent``: on a grid world with ``radius > 0`` the
+        neighbourhood of a state is :func:`grid_neighbours` within ``radius`` moves."""
+        positive_int("radius", 0)(None, None, radius)
+        env = ctx.env
+        neighbours = (
+            grid_neighbours(env, radius, agent=ctx.agent)
+            if isinstance(env, GridWorld) and radius
+            else None
+        )
+        return cls(ctx.agent, ctx.sizes, neighbours=neighbours, **params)
 
     def __init__(
         self,
