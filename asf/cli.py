@@ -158,7 +158,7 @@ def _add_param_options(
                 *flags,
                 dest=f"p_{mp.name}",
                 action=argparse.BooleanOptionalAction,
-                default=None,
+                default=argparse.SUPPRESS,  # absent when not given (None is a value: "none")
                 help=help_text,
             )
             continue
@@ -170,7 +170,7 @@ def _add_param_options(
             dest=f"p_{mp.name}",
             type=parse or str,
             choices=choices,
-            default=None,
+            default=argparse.SUPPRESS,
             metavar=mp.name.upper() if choices is None else None,
             help=help_text,
         )
@@ -178,7 +178,8 @@ def _add_param_options(
 
 
 def _given_params(args: argparse.Namespace) -> dict[str, Any]:
-    return {k[2:]: v for k, v in vars(args).items() if k.startswith("p_") and v is not None}
+    """The method parameters given on the command line (``--drift none`` gives ``None``)."""
+    return {k[2:]: v for k, v in vars(args).items() if k.startswith("p_")}
 
 
 def _for_method(method: Method, given: dict[str, Any]) -> dict[str, Any]:
@@ -467,10 +468,10 @@ def _stage1(argv: Sequence[str]) -> tuple[str | None, list[Method], Any]:
     known, unknown = _parser(command, every).parse_known_args(
         [a for a in argv if a not in ("-h", "--help")]
     )
-    experiment = None
-    path = known.experiment
     if command == "reproduce":
         return command, _methods_named(["single", "full", "asf"]), None
+    experiment = None
+    path = known.experiment
     if path is not None:
         if not path.endswith(".toml") and not Path(path).is_file():
             if any(u.startswith("-") for u in unknown):

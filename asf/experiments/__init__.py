@@ -1,6 +1,12 @@
 """Runs, trials, methods and the command line's building blocks."""
 
-from asf.experiments.compare import compare_figure, compare_markdown, compare_methods
+from asf.experiments.compare import compare_markdown, compare_methods, result_file_name
+from asf.experiments.experiment import (
+    Experiment,
+    ExperimentError,
+    experiment_toml,
+    load_experiment,
+)
 from asf.experiments.methods import (
     ENTRY_POINT_GROUP,
     Component,
@@ -24,7 +30,17 @@ from asf.experiments.parallel import (
     run_one,
     run_seed,
 )
-from asf.experiments.plots import PlotDependencyError, figure1, figure3, require_matplotlib
+from asf.experiments.plots import (
+    FORMATS,
+    PlotDependencyError,
+    compare_figure,
+    figure1,
+    figure3,
+    require_matplotlib,
+    save_figure,
+)
+from asf.experiments.progress import Progress, format_duration
+from asf.experiments.tidy import CSV_DTYPES, export_csv, load, load_csv, runs_table
 from asf.experiments.reproduce import Reproduction, reproduce_paper, reproduce_specs
 from asf.experiments.results import (
     FORMAT,
@@ -57,5 +73,9 @@ __all__ += ["DENSE_LIMIT", "SEED_DERIVATION", "RunSpec", "SignalRecorder", "make
 __all__ += ["prepare", "run_many", "run_one", "run_seed"]
 __all__ += ["Reproduction", "reproduce_paper", "reproduce_specs"]
 __all__ += ["Check", "Claim", "ConfigStats", "check_claims", "config_stats", "summary_markdown"]
-__all__ += ["PlotDependencyError", "figure1", "figure3", "require_matplotlib"]
-__all__ += ["compare_figure", "compare_markdown", "compare_methods"]
+__all__ += ["FORMATS", "PlotDependencyError", "compare_figure", "figure1", "figure3"]
+__all__ += ["require_matplotlib", "save_figure"]
+__all__ += ["compare_markdown", "compare_methods", "result_file_name"]
+__all__ += ["Experiment", "ExperimentError", "experiment_toml", "load_experiment"]
+__all__ += ["Progress", "format_duration"]
+__all__ += ["CSV_DTYPES", "export_csv", "load", "load_csv", "runs_table"]

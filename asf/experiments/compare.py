@@ -13,9 +13,7 @@ from asf.experiments.parallel import RunsInterrupted, RunSpec, make_results, run
 from asf.experiments.results import Results, write_results, write_text_atomic
 from asf.experiments.summary import config_stats
 
-__all__ = ["compare_figure", "compare_markdown", "compare_methods"]
-
-_COLORS = ("#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#1f77b4", "#d62728", "#e377c2")
+__all__ = ["compare_markdown", "compare_methods", "result_file_name"]
 
 
 def compare_markdown(name: str, layout: str, results: Mapping[str, Results]) -> str:
@@ -61,14 +59,6 @@ def compare_markdown(name: str, layout: str, results: Mapping[str, Results]) -> 
     lines += [f"- `{m}`: {r.method_description or m}" for m, r in results.items()]
     lines += ["", "![compare.png](compare.png)", ""]
     return "\n".join(lines)
-
-
-def compare_figure(name: str, results: Mapping[str, Results], path: str | os.PathLike[str]) -> Path:
-    """Save :func:`asf.experiments.plots.compare_figure` at ``path`` (kept for old callers)."""
-    from asf.experiments.plots import compare_figure as figure
-
-    figure(results, path, name=name)
-    return Path(path)
 
 
 def compare_methods(

@@ -1,24 +1,71 @@
-"""Figures 1 and 3 of the paper from results files (needs the ``plot`` extra: matplotlib).
+"""The figures of asf as a library: Figures 1 and 3 of the paper and the comparison of methods.
 
-matplotlib is imported only when a figure is drawn, so the rest of asf works without it;
-:func:`require_matplotlib` raises :class:`PlotDependencyError` with the install command when it is
-missing. Figures are drawn on :class:`matplotlib.figure.Figure` objects directly (no pyplot, no
-global state, no display needed).
+Needs the ``plot`` extra (matplotlib). matplotlib is imported only when a figure is drawn, so the
+rest of asf works without it; :func:`require_matplotlib` raises :class:`PlotDependencyError` with
+the install command when it is missing. No pyplot, no global state, no display needed: a figure
+function either creates a :class:`matplotlib.figure.Figure` of its own or draws into the Axes it
+is given, and returns the figure.
+
+Every figure function takes
+
+- ``path`` (optional): also save the figure there, in the format of the suffix (one of
+  :data:`FORMATS`), atomically;
+- ``ax`` (optional, keyword): draw into these Axes of a figure of yours instead of creating one
+  (one Axes for :func:`compare_figure`; one per panel, in a sequence, for the multi-panel
+  :func:`figure1` and :func:`figure3`). The figure-wide parts of a figure of asf's own (the
+  suptitle, a legend below the panels) then go into the panels: the legend to the right of
+  the last panel, no suptitle.
+
+:func:`save_figure` saves any figure in several of :data:`FORMATS` at once.
+
+Examples
+--------
+>>> import matplotlib.pyplot as plt                                   # doctest: +SKIP
+>>> fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.5))         # doctest: +SKIP
+>>> compare_figure(results_b, name="b", ax=left)                       # doctest: +SKIP
+>>> compare_figure(results_c, name="c", ax=right)                      # doctest: +SKIP
+>>> save_figure(fig, "compare-bc", formats=("png", "pdf"))             # doctest: +SKIP
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+import secrets
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from asf.experiments.results import Results
 from asf.experiments.summary import METHOD_LABELS, ConfigStats, config_stats
 
-__all__ = ["PlotDependencyError", "figure1", "figure3", "require_matplotlib"]
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "FORMATS",
+    "PAGE_WIDTH",
+    "PlotDependencyError",
+    "compare_figure",
+    "figure1",
+    "figure3",
+    "require_matplotlib",
+    "save_figure",
+]
+
+#: The formats :func:`save_figure` and the ``path`` of the figure functions write.
+FORMATS = ("png", "svg", "pdf")
+#: Resolution of the PNG files (and of anything rasterised in the others), dots per inch.
+DPI = 200
+#: Metadata left out of the files so that they depend on the figure only (not on the date or
+#: matplotlib's version).
+_METADATA: dict[str, dict[str, None]] = {
+    "png": {"Software": None},
+    "svg": {"Creator": None, "Date": None},
+    "pdf": {"Creator": None, "Producer": None, "CreationDate": None},
+}
 
 _STYLE: dict[str, dict[str, Any]] = {
     "single": {"color": "#1f77b4", "linestyle": "-", "lw": 2.6, "zorder": 2},
@@ -42,6 +89,23 @@ _SHORT_TITLES = {
 #: Width of the figures in inches: a page's text width, so that they are read at their size.
 PAGE_WIDTH = 7.2
 
+#: The compare figure's methods, in order: the Okabe-Ito colour-blind-safe palette (black in
+#: place of its yellow, too light on white), and a line style and a marker each, so that the
+#: methods stay apart in greyscale too.
+_COMPARE_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+_COMPARE_LINESTYLES: tuple[Any, ...] = (
+    "-",
+    "--",
+    ":",
+    "-.",
+    (0, (5, 1.5, 1, 1.5, 1, 1.5)),
+    (0, (8, 2.5)),
+    (0, (3, 1, 3, 1, 1, 1)),
+)
+_COMPARE_MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+#: Height, in axes fraction, of one method's row in the compare figure's expansion strip.
+_STRIP_ROW = 0.045
+
 
 class PlotDependencyError(ImportError):
     """matplotlib is not installed."""
@@ -58,51 +122,231 @@ def require_matplotlib() -> None:
         ) from None
 
 
+_STYLED_FIGURE: Any = None
+
+
+def _styled_figure_class() -> Any:
+    """The class of asf's own figures: a Figure always drawn with asf's rc settings.
+
+    Parts of a figure are laid out when it is drawn (tick labels, how many ticks fit), from the
+    rc settings of that moment; drawing under :data:`_RC` each time makes a figure look the same
+    whenever and however it is saved (:func:`save_figure`, ``fig.savefig``, a notebook).
+    """
+    global _STYLED_FIGURE
+    if _STYLED_FIGURE is None:
+        import matplotlib
+        from matplotlib.figure import Figure
+
+        class _StyledFigure(Figure):
+            def draw(self, renderer: Any) -> None:
+                with matplotlib.rc_context(_RC):
+                    super().draw(renderer)
+
+        _StyledFigure.__module__ = __name__
+        _StyledFigure.__qualname__ = "_StyledFigure"
+        _STYLED_FIGURE = _StyledFigure
+    return _STYLED_FIGURE
+
+
+def __getattr__(name: str) -> Any:
+    # Unpickling one of asf's figures looks its class up here before any figure was drawn.
+    if name == "_StyledFigure":
+        return _styled_figure_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def _figure(width: float, height: float) -> Any:
     require_matplotlib()
-    from matplotlib.figure import Figure
-
-    return Figure(figsize=(width, height), layout="constrained")
+    return _styled_figure_class()(figsize=(width, height), layout="constrained")
 
 
-def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
+# --- saving ----------------------------------------------------------------------------------
+
+
+def _check_format(fmt: str) -> str:
+    f = str(fmt).lower().removeprefix(".")
+    if f not in FORMATS:
+        raise ValueError(f"unknown figure format {fmt!r}; the formats are {', '.join(FORMATS)}")
+    return f
+
+
+def _format_of(path: str | os.PathLike[str]) -> str:
+    """The format named by ``path``'s suffix."""
+    suffix = Path(path).suffix.lower().removeprefix(".")
+    if suffix not in FORMATS:
+        raise ValueError(
+            f"cannot tell the format of {os.fspath(path)!r} from its suffix; "
+            f"name the file with one of {', '.join('.' + f for f in FORMATS)}"
+        )
+    return suffix
+
+
+def _write(fig: Any, path: Path, fmt: str) -> Path:
+    """Save ``fig`` as ``fmt`` to ``path`` through a temporary file in the same folder."""
     import matplotlib
 
-    path = Path(path)
-    with matplotlib.rc_context({"svg.hashsalt": "asf"}):
-        fig.savefig(path, dpi=200, metadata={"Software": None})
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        with matplotlib.rc_context({"svg.hashsalt": "asf"}):
+            fig.savefig(tmp, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
-def figure3(results: Mapping[tuple[str, str], Results], path: str | os.PathLike[str]) -> Path:
+def save_figure(
+    fig: Figure,
+    path: str | os.PathLike[str],
+    formats: str | Iterable[str] | None = None,
+) -> list[Path]:
+    """Save ``fig`` in each of ``formats``; return the paths written, in the order of ``formats``.
+
+    Each file is written atomically (to a temporary name in the same folder, then renamed), so
+    a reader never sees half a file and a failure leaves no temporary file behind. The files
+    hold no date or version metadata, so a figure drawn again from the same results gives the
+    same bytes.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        Any figure (asf's or yours).
+    path : path-like
+        The file, with or without a suffix: a suffix that is one of :data:`FORMATS` is replaced
+        by each format's (``figure.png`` with ``formats=("png", "pdf")`` writes ``figure.png``
+        and ``figure.pdf``); any other suffix is kept (``run.v2`` -> ``run.v2.png``).
+    formats : str or iterable of str, optional
+        Some of :data:`FORMATS` (``"png"``, ``"svg"``, ``"pdf"``). Default: the format of
+        ``path``'s suffix if it is one of them, else ``("png",)``.
+
+    Raises
+    ------
+    ValueError
+        If a format is not one of :data:`FORMATS` (the message names them), or none is given;
+        nothing is written then.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower().removeprefix(".")
+    has_format = suffix in FORMATS
+    if formats is None:
+        formats = (suffix,) if has_format else ("png",)
+    elif isinstance(formats, str):
+        formats = (formats,)
+    fmts = list(dict.fromkeys(_check_format(f) for f in formats))
+    if not fmts:
+        raise ValueError(f"no figure format given; the formats are {', '.join(FORMATS)}")
+    base = path.with_suffix("") if has_format else path
+    return [_write(fig, base.with_name(f"{base.name}.{f}"), f) for f in fmts]
+
+
+def _finish(fig: Figure, path: str | os.PathLike[str] | None) -> Figure:
+    """Save ``fig`` to ``path`` (if given) in the format of its suffix; return ``fig``."""
+    if path is not None:
+        _write(fig, Path(path), _format_of(path))
+    return fig
+
+
+# --- given Axes ------------------------------------------------------------------------------
+
+
+def _flat_axes(ax: Any) -> list[Any]:
+    from matplotlib.axes import Axes
+
+    if isinstance(ax, Axes):
+        return [ax]
+    if isinstance(ax, (str, bytes)) or not isinstance(ax, Iterable):
+        raise TypeError(
+            f"ax must be matplotlib Axes or a sequence of them, not {type(ax).__name__}"
+        )
+    out: list[Any] = []
+    for a in ax:
+        out.extend(_flat_axes(a))
+    return out
+
+
+def _root_figure(ax: Any) -> Any:
+    try:
+        return ax.get_figure(root=True)
+    except TypeError:  # matplotlib < 3.10: ax.figure is the root figure or a subfigure
+        fig = ax.figure
+        while getattr(fig, "figure", fig) is not fig:
+            fig = fig.figure
+        return fig
+
+
+def _given_axes(ax: Any, n: int, what: str) -> tuple[list[Any], Any]:
+    """``ax`` as a flat list of exactly ``n`` Axes of one figure, and that figure."""
+    require_matplotlib()
+    axes = _flat_axes(ax)
+    if len(axes) != n:
+        raise ValueError(f"{what}: it needs {n} Axes, got {len(axes)}")
+    figs = {id(_root_figure(a)): _root_figure(a) for a in axes}
+    if len(figs) != 1:
+        raise ValueError("the Axes given as ax must belong to one figure")
+    return axes, next(iter(figs.values()))
+
+
+# --- figure 3 --------------------------------------------------------------------------------
+
+
+def figure3(
+    results: Mapping[tuple[str, str], Results],
+    path: str | os.PathLike[str] | None = None,
+    *,
+    ax: Axes | Iterable[Axes] | None = None,
+) -> Figure:
     """Figure 3: mean steps per trial against trial, per world, for each method.
 
     One panel per world, one line per method: the mean over runs of the steps of each trial, a
     band from the 25th to the 75th percentile over runs, a logarithmic step axis, and ASF-Q's
-    mean first-expansion trial as a dashed line with every run's first expansion as a tick.
+    mean first-expansion trial as a dotted line with every run's first expansion as a tick.
 
     Parameters
     ----------
     results : mapping
         ``(world, method) -> Results``; worlds and methods in the mapping's order.
-    path : path-like
-        PNG (or any format matplotlib infers from the suffix) to write.
+    path : path-like, optional
+        Also save the figure there; the suffix (``.png``, ``.svg`` or ``.pdf``) names the format.
+    ax : sequence of Axes, optional
+        One Axes per world, in the order of the worlds: draw into them instead of creating a
+        figure (the legend then goes to the right of the last panel, and there is no suptitle).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The new figure, or the figure of ``ax``.
+
+    Raises
+    ------
+    ValueError
+        If ``ax`` is not one Axes per world, or ``path``'s suffix is not one of :data:`FORMATS`
+        (both checked before anything is drawn).
     """
+    worlds: dict[str, dict[str, Results]] = {}
+    for (w, m), res in results.items():
+        worlds.setdefault(w, {})[m] = res
+    n = len(worlds)
+    if path is not None:
+        _format_of(path)
+    given = None
+    if ax is not None:
+        given = _given_axes(ax, n, f"figure 3 draws one panel per world ({n})")
+    require_matplotlib()
     import matplotlib
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
     from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator, ScalarFormatter
 
-    worlds: dict[str, dict[str, Results]] = {}
-    for (w, m), res in results.items():
-        worlds.setdefault(w, {})[m] = res
-    n = len(worlds)
     n_runs = next(iter(results.values())).n_runs
     with matplotlib.rc_context(_RC):
-        fig = _figure(max(PAGE_WIDTH, 2.4 * n), 3.1)
-        axes = fig.subplots(1, n, sharey=True, squeeze=False)[0]
+        if given is None:
+            fig = _figure(max(PAGE_WIDTH, 2.4 * n), 3.1)
+            axes = fig.subplots(1, n, sharey=True, squeeze=False)[0]
+        else:
+            axes, fig = given
         ylo, yhi = np.inf, 1.0
-        for ax, (w, by_method) in zip(axes, worlds.items(), strict=True):
+        for ax_w, (w, by_method) in zip(axes, worlds.items(), strict=True):
             n_trials = 1
             for m, res in by_method.items():
                 steps = np.array([r.steps_per_trial for r in res.runs], dtype=float)
@@ -112,42 +356,43 @@ def figure3(results: Mapping[tuple[str, str], Results], path: str | os.PathLike[
                 lo, hi = np.percentile(steps, [25, 75], axis=0)
                 style = _STYLE.get(m, {})
                 color = str(style.get("color", "k"))
-                ax.fill_between(trials, lo, hi, color=color, alpha=0.15, lw=0)
-                ax.plot(trials, mean, **style)
+                ax_w.fill_between(trials, lo, hi, color=color, alpha=0.15, lw=0)
+                ax_w.plot(trials, mean, **style)
                 ylo, yhi = min(ylo, float(lo.min())), max(yhi, float(hi.max()), float(mean.max()))
                 if m == "asf":
                     st = config_stats(res)
                     if st.mean_first is not None:
-                        _mark_switches(ax, st, color, steps.shape[1])
+                        _mark_switches(ax_w, st, color, steps.shape[1])
                     else:
-                        ax.text(
+                        ax_w.text(
                             0.97,
                             0.97,
                             f"ASF-Q never switches (0/{st.n_runs} runs):\n"
                             "the same runs as single-agent",
-                            transform=ax.transAxes,
+                            transform=ax_w.transAxes,
                             ha="right",
                             va="top",
                             fontsize=7.5,
                             color=color,
                         )
-            ax.set_title(_SHORT_TITLES.get(w, w))
-            ax.set_xlabel("trial")
-            ax.set_xlim(1, n_trials)
-            ax.grid(True, which="major", alpha=0.3)
-        ax0 = axes[0]
-        ax0.set_yscale("log")
-        ax0.set_ylim(max(ylo * 0.8, 0.8), yhi * 1.4)
+            ax_w.set_title(_SHORT_TITLES.get(w, w))
+            ax_w.set_xlabel("trial")
+            ax_w.set_xlim(1, n_trials)
+            ax_w.grid(True, which="major", alpha=0.3)
         ticks = [
             t
             for t in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)
             if ylo * 0.8 <= t <= yhi * 1.4
         ]
-        ax0.yaxis.set_major_locator(FixedLocator(ticks))
-        ax0.yaxis.set_major_formatter(ScalarFormatter())
-        ax0.yaxis.set_minor_locator(NullLocator())
-        ax0.yaxis.set_minor_formatter(NullFormatter())
-        ax0.set_ylabel("steps to complete the trial")
+        # The panels of a figure of our own share their step axis; given ones get it each.
+        for ax_y in axes[:1] if given is None else axes:
+            ax_y.set_yscale("log")
+            ax_y.set_ylim(max(ylo * 0.8, 0.8), yhi * 1.4)
+            ax_y.yaxis.set_major_locator(FixedLocator(ticks))
+            ax_y.yaxis.set_major_formatter(ScalarFormatter())
+            ax_y.yaxis.set_minor_locator(NullLocator())
+            ax_y.yaxis.set_minor_formatter(NullFormatter())
+        axes[0].set_ylabel("steps to complete the trial")
         methods = list(dict.fromkeys(m for (_w, m) in results))
         handles: list[Any] = [
             Line2D([], [], label=f"{METHOD_LABELS.get(m, m)}, mean", **_STYLE.get(m, {}))
@@ -166,19 +411,28 @@ def figure3(results: Mapping[tuple[str, str], Results], path: str | os.PathLike[
                     label="ASF-Q first expansion:\nmean (dotted), each run (ticks)",
                 )
             )
-        fig.legend(
-            handles=handles,
-            loc="outside lower center",
-            ncol=3,
-            frameon=False,
-            handlelength=2.2,
-            columnspacing=1.2,
-        )
-        fig.suptitle(
-            f"Steps per trial of single-agent, full-state and ASF Q-learning "
-            f"({n_runs} runs each, log scale)"
-        )
-        return _save(fig, path)
+        if given is None:
+            fig.legend(
+                handles=handles,
+                loc="outside lower center",
+                ncol=3,
+                frameon=False,
+                handlelength=2.2,
+                columnspacing=1.2,
+            )
+            fig.suptitle(
+                f"Steps per trial of single-agent, full-state and ASF Q-learning "
+                f"({n_runs} runs each, log scale)"
+            )
+        else:
+            axes[-1].legend(
+                handles=handles,
+                loc="upper left",
+                bbox_to_anchor=(1.02, 1),
+                frameon=False,
+                handlelength=2.2,
+            )
+        return _finish(fig, path)
 
 
 def _mark_switches(ax: Any, st: ConfigStats, color: str, n_trials: int) -> None:
@@ -247,11 +501,12 @@ def _run_band(ax: Any, x: np.ndarray, rows: np.ndarray, color: str, **kw: Any) -
 
 def figure1(
     results: Mapping[str, Results],
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | None = None,
     *,
+    ax: Axes | Iterable[Axes] | None = None,
     agent: int = 0,
     example_run: int = 0,
-) -> Path:
+) -> Figure:
     """Figure 1: the ΔQ detector's window mean and mean difference over time.
 
     One column per world (the paper: single-agent learning on (a), where learning converges, and
@@ -267,30 +522,62 @@ def figure1(
     results : mapping
         ``world -> Results`` recorded with signals, of a method whose detector is never reset
         (single-agent or full-state: their samples fall at the same detector times in every run).
-    path : path-like
+    path : path-like, optional
+        Also save the figure there; the suffix (``.png``, ``.svg`` or ``.pdf``) names the format.
+    ax : sequence of Axes, optional
+        ``2 × len(results)`` Axes, row by row as ``subplots(2, n)`` returns them (a 2-D array of
+        them or a flat sequence): the window means of the worlds, then their differences. Draw
+        into them instead of creating a figure (the legend then goes to the right of the last
+        window-mean panel, and there is no suptitle).
     agent : int, default 0
         The agent whose signals are shown (the paper: the left-hand agent, 0).
     example_run : int, default 0
         The run drawn as a line.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The new figure, or the figure of ``ax``.
+
+    Raises
+    ------
+    ValueError
+        If the results hold no signals or their detector was reset, ``ax`` is not two Axes per
+        world, or ``path``'s suffix is not one of :data:`FORMATS` (all checked before anything
+        is drawn).
     """
+    n = len(results)
+    all_sigs = {w: _signals(res, agent) for w, res in results.items()}
+    for w, res in results.items():
+        if any(any(s["segment"]) for s in all_sigs[w]):
+            raise ValueError(
+                f"the detector of {res.method!r} on {res.name!r} was reset during the runs; "
+                "figure 1 needs runs without expansion (single-agent or full-state)"
+            )
+    if path is not None:
+        _format_of(path)
+    given = None
+    if ax is not None:
+        given = _given_axes(ax, 2 * n, f"figure 1 draws two panels per world ({n})")
+    require_matplotlib()
     import matplotlib
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    n = len(results)
     c = _STYLE["single"]["color"]
     fired_c = "#d62728"
     with matplotlib.rc_context(_RC):
-        fig = _figure(max(PAGE_WIDTH, 3.4 * n), 4.9)
-        axes = fig.subplots(2, n, sharex="col", squeeze=False)
+        if given is None:
+            fig = _figure(max(PAGE_WIDTH, 3.4 * n), 4.9)
+            axes = fig.subplots(2, n, sharex="col", squeeze=False)
+        else:
+            fig = given[1]
+            axes = np.empty((2, n), dtype=object)
+            axes.flat[:] = given[0]
         tau = 0.1
+        sigs: list[dict[str, list[Any]]] = []
         for col, (w, res) in enumerate(results.items()):
-            sigs = _signals(res, agent)
-            if any(any(s["segment"]) for s in sigs):
-                raise ValueError(
-                    f"the detector of {res.method!r} on {res.name!r} was reset during the runs; "
-                    "figure 1 needs runs without expansion (single-agent or full-state)"
-                )
+            sigs = all_sigs[w]
             tau = float(res.params.get("tau", 0.1))
             ex = sigs[example_run]
             x = _as_array(ex["index"])
@@ -318,6 +605,8 @@ def figure1(
             ax_d.axhline(0, color="0.3", lw=0.6)
             ax_m.set_ylim(bottom=0)
             ax_m.set_xlim(left=0)
+            if given is not None:  # a figure of our own shares the x axis of a column
+                ax_d.set_xlim(ax_m.get_xlim())
             ax_m.set_title(
                 f"{_SHORT_TITLES.get(w, w)}, {METHOD_LABELS.get(res.method, res.method)}\n"
                 f"detector's test passes in {n_fired} of {len(sigs)} runs",
@@ -342,9 +631,14 @@ def figure1(
                 [], [], color=fired_c, marker="o", ls="", ms=3.5, label="the detector's test passes"
             ),
         ]
-        fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
-        fig.suptitle(f"The ΔQ convergence measures of agent {agent} (top axis: trial)")
-        return _save(fig, path)
+        if given is None:
+            fig.legend(handles=handles, loc="outside lower center", ncol=2, frameon=False)
+            fig.suptitle(f"The ΔQ convergence measures of agent {agent} (top axis: trial)")
+        else:
+            axes[0, -1].legend(
+                handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1), frameon=False
+            )
+        return _finish(fig, path)
 
 
 def _trial_axis(ax: Any, sig: Mapping[str, list[Any]]) -> None:
@@ -366,3 +660,210 @@ def _trial_axis(ax: Any, sig: Mapping[str, list[Any]]) -> None:
     top = ax.secondary_xaxis("top")
     top.set_xticks(pos, lab)
     top.tick_params(labelsize=7.5, pad=1)
+
+
+# --- comparing methods -----------------------------------------------------------------------
+
+
+def _method_style(i: int) -> dict[str, Any]:
+    """Colour, line style and marker of the ``i``-th method of a compare figure.
+
+    The first seven methods get seven colours, line styles and markers; past seven the colours
+    repeat and the line style shifts against the marker, so every (line style, marker) pair of
+    the first 49 methods is distinct.
+    """
+    k = len(_COMPARE_MARKERS)
+    return {
+        "color": _COMPARE_COLORS[i % len(_COMPARE_COLORS)],
+        "linestyle": _COMPARE_LINESTYLES[(i + i // k) % len(_COMPARE_LINESTYLES)],
+        "marker": _COMPARE_MARKERS[i % k],
+    }
+
+
+def _log_step_ticks(lo: float, hi: float) -> list[int]:
+    return [t for t in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000) if lo <= t <= hi]
+
+
+def compare_figure(
+    results: Mapping[str, Results],
+    path: str | os.PathLike[str] | None = None,
+    *,
+    name: str,
+    ax: Axes | None = None,
+) -> Figure:
+    """Mean steps per trial (log scale) of several methods on one world, and their expansions.
+
+    One line per method, the mean over runs of the steps of each trial, with a light band from
+    the 25th to the 75th percentile over runs. Each method has its own colour (a colour-blind-safe
+    palette), line style and marker (about ten markers per line, staggered between methods), so
+    the figure reads in greyscale too, with up to seven methods. Methods that expanded get a row
+    in a strip at the bottom of the axes, with the trial of each run's first expansion as the
+    method's (open) marker, and their median first-expansion trial as a vertical line of the
+    method's style; methods that never expanded get neither. The legend, below the axes, gives
+    each method's mean number of Q entries per agent at the end.
+
+    The artists carry ids (``Artist.get_gid()``): ``"mean:<method>"`` for the mean lines,
+    ``"expansions:<method>"`` for the strip's markers, ``"median-expansion:<method>"`` for the
+    median lines.
+
+    Parameters
+    ----------
+    results : mapping of method to Results
+        In the order the methods are to be listed; all on one world.
+    path : path-like, optional
+        Also save the figure there; the suffix (``.png``, ``.svg`` or ``.pdf``) names the format.
+    name : str
+        The world's name (or the layout file's), in the title.
+    ax : Axes, optional
+        Draw into it instead of creating a figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The new figure, or the figure of ``ax``.
+
+    Raises
+    ------
+    ValueError
+        If ``results`` is empty, or ``path``'s suffix is not one of :data:`FORMATS` (checked
+        before anything is drawn).
+    """
+    if not results:
+        raise ValueError("no results to compare")
+    if path is not None:
+        _format_of(path)
+    given = None if ax is None else _given_axes(ax, 1, "the compare figure has one panel")
+    require_matplotlib()
+    import matplotlib
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator, ScalarFormatter
+    from matplotlib.transforms import ScaledTranslation
+
+    stats = {m: config_stats(r) for m, r in results.items()}
+    expanding = [m for m, st in stats.items() if st.first_expansions]
+    n_cols = 1 if len(results) == 1 else 2
+    n_legend_rows = -(-(len(results) + bool(expanding)) // n_cols)
+    with matplotlib.rc_context(_RC):
+        if given is None:
+            fig = _figure(PAGE_WIDTH, 3.0 + 0.17 * n_legend_rows)
+            ax = fig.subplots()
+        else:
+            ax, fig = given[0][0], given[1]
+        assert ax is not None
+        strip = _STRIP_ROW * len(expanding) + 0.015 if expanding else 0.0
+        row = {m: strip - 0.0075 - _STRIP_ROW * (j + 0.5) for j, m in enumerate(expanding)}
+        ylo, yhi, n_max = np.inf, 1.0, 1
+        handles: list[Any] = []
+        for i, (m, res) in enumerate(results.items()):
+            style = _method_style(i)
+            color = style["color"]
+            st = stats[m]
+            steps = np.array([r.steps_per_trial for r in res.runs], dtype=float)
+            n_trials = steps.shape[1]
+            n_max = max(n_max, n_trials)
+            trials = np.arange(1, n_trials + 1)
+            mean = steps.mean(axis=0)
+            lo, hi = np.percentile(steps, [25, 75], axis=0)
+            ylo = min(ylo, float(lo.min()), float(mean.min()))
+            yhi = max(yhi, float(hi.max()), float(mean.max()))
+            ax.fill_between(trials, lo, hi, color=color, alpha=0.1, lw=0, zorder=1)
+            every = max(1, round(n_trials / 10))
+            (line,) = ax.plot(
+                trials,
+                mean,
+                **style,
+                lw=1.4,
+                ms=4.5,
+                markevery=(i * every // len(results), every),
+                zorder=3 + 0.01 * i,
+                gid=f"mean:{m}",
+                label=f"{m} ({st.q_after:.0f} Q entries per agent)",
+            )
+            handles.append(line)
+            if st.median_first is not None:
+                ax.plot(
+                    st.first_expansions,
+                    np.full(len(st.first_expansions), row[m]),
+                    ls="",
+                    marker=style["marker"],
+                    color=color,
+                    mfc="none",
+                    ms=4.5,
+                    mew=1.0,
+                    alpha=0.85,
+                    transform=ax.get_xaxis_transform(),
+                    clip_on=False,
+                    zorder=4,
+                    gid=f"expansions:{m}",
+                )
+                ax.axvline(
+                    st.median_first,
+                    color=color,
+                    linestyle=style["linestyle"],
+                    lw=0.9,
+                    alpha=0.65,
+                    zorder=2,
+                    gid=f"median-expansion:{m}",
+                )
+        # Steps on a log axis, with room at the bottom for the expansion strip: the lowest
+        # value sits at the strip's top edge.
+        top = yhi * 1.4
+        bottom = max(ylo * 0.8, 0.8)
+        data_bottom = bottom
+        if strip:
+            a, b = np.log10(bottom), np.log10(top)
+            bottom = float(10 ** ((a - strip * b) / (1 - strip)))
+            ax.add_patch(
+                Rectangle(
+                    (0, 0),
+                    1,
+                    strip,
+                    transform=ax.transAxes,
+                    facecolor="0.93",
+                    edgecolor="none",
+                    zorder=0,
+                    gid="expansion-strip",
+                )
+            )
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="0.35",
+                    marker="o",
+                    mfc="none",
+                    ms=4.5,
+                    ls="--",
+                    lw=1.0,
+                    label="first expansion: each run (strip), median (line)",
+                )
+            )
+        ax.set_yscale("log")
+        ax.set_ylim(bottom, top)
+        ax.yaxis.set_major_locator(FixedLocator(_log_step_ticks(data_bottom, top)))
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_locator(NullLocator())
+        ax.yaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlim(1, n_max)
+        ax.set_xlabel("trial")
+        ax.set_ylabel("steps to complete the trial")
+        ax.grid(True, which="major", alpha=0.3)
+        handles.append(Patch(color="0.5", alpha=0.25, lw=0, label="25–75 % of runs"))
+        # Below the axes, clear of the tick labels and the axis label whatever the axes' size.
+        below = ScaledTranslation(0, -0.42, fig.dpi_scale_trans)
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 0),
+            bbox_transform=ax.transAxes + below,
+            ncol=n_cols,
+            frameon=False,
+            handlelength=3.2,
+            columnspacing=1.5,
+        )
+        first = next(iter(results.values()))
+        ax.set_title(
+            f"{name}: mean steps per trial over {first.n_runs} runs (band: 25–75 % of runs)"
+        )
+        return _finish(fig, path)

@@ -181,10 +181,15 @@ class Results:
 
     @property
     def name(self) -> str:
-        """The world's name, or the layout file's stem."""
+        """The world's name, the layout file's stem, or the environment factory's name."""
         if self.world is not None:
             return self.world
-        return Path(self.layout_file).stem if self.layout_file else "layout"
+        if self.layout_file:
+            return Path(self.layout_file).stem
+        factory = self.config.get("env", {}).get("factory")
+        if isinstance(factory, str):
+            return factory.rpartition(":")[2]
+        return "layout"
 
     @property
     def n_runs(self) -> int:
