@@ -9,6 +9,8 @@ an agent looks at and how that grows), :class:`ConvergenceDetector` (does learni
 :class:`TabularLearner` (how values are learned).
 """
 
+import logging as _logging
+
 from asf._version import __version__
 from asf.agent import Agent, ExpansionEvent
 from asf.detectors import ConvergenceDetector, DeltaQDetector, NeverDetector
@@ -50,3 +52,6 @@ __all__ = [
     "Verdict",
     "__version__",
 ]
+
+# The library logs through the "asf" logger and prints nothing itself; applications configure it.
+_logging.getLogger("asf").addHandler(_logging.NullHandler())

@@ -267,6 +267,12 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
         action="store_true",
         help="no progress bar (it is shown only when stderr is a terminal anyway)",
     )
+    p.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="log what the library does (the 'asf' logger, level INFO) on stderr",
+    )
 
 
 def _env_kwarg(text: str) -> tuple[str, Any]:
@@ -277,7 +283,23 @@ def _env_kwarg(text: str) -> tuple[str, Any]:
         parsed = json.loads(value)
     except json.JSONDecodeError:
         parsed = value
+    if _has_null(parsed):
+        # experiment.toml could not repeat it (TOML has no null): refuse rather than drop it
+        raise argparse.ArgumentTypeError(
+            f"{key}: null cannot be recorded in an experiment file; leave the argument out to "
+            "use the factory's default"
+        )
     return key, parsed
+
+
+def _has_null(value: Any) -> bool:
+    if value is None:
+        return True
+    if isinstance(value, dict):
+        return any(_has_null(v) for v in value.values())
+    if isinstance(value, list):
+        return any(_has_null(v) for v in value)
+    return False
 
 
 def _add_world_options(p: argparse.ArgumentParser, *, required: bool = False) -> None:
@@ -587,6 +609,11 @@ def _specs(
             raise UsageError(
                 "the experiment file names the environment; drop --world/--layout/--env"
             )
+        if getattr(args, "method", None) or getattr(args, "methods", None):
+            flag = "--method" if getattr(args, "method", None) else "--methods"
+            raise UsageError(f"the experiment file names the methods; drop {flag}")
+        if args.env_args:
+            raise UsageError("the experiment file names the environment; drop --env-arg")
         specs = _checked(
             lambda: experiment.specs(**_run_overrides(args), **extra), "invalid configuration"
         )
@@ -913,7 +940,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     Ctrl-C returns 130 after writing the runs that finished.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    logging.getLogger("asf").addHandler(logging.NullHandler())
     try:
         command, methods, experiment = _stage1(argv)
     except UsageError as exc:
@@ -923,6 +949,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser(command, methods)
     args, extras = parser.parse_known_args(argv)
     prog = f"asf {args.command}"
+    if getattr(args, "verbose", False):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        logger = logging.getLogger("asf")
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
     try:
         if extras:
             sub = next(

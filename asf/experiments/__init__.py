@@ -40,7 +40,6 @@ from asf.experiments.plots import (
     save_figure,
 )
 from asf.experiments.progress import Progress, format_duration
-from asf.experiments.tidy import CSV_DTYPES, export_csv, load, load_csv, runs_table
 from asf.experiments.reproduce import Reproduction, reproduce_paper, reproduce_specs
 from asf.experiments.results import (
     FORMAT,
@@ -62,6 +61,7 @@ from asf.experiments.summary import (
     config_stats,
     summary_markdown,
 )
+from asf.experiments.tidy import CSV_DTYPES, export_csv, load, load_csv, runs_table
 
 __all__ = ["ENTRY_POINT_GROUP", "Component", "Method", "MethodParameter", "available_methods"]
 __all__ += ["get_method", "make_agents", "register_method"]

@@ -16,17 +16,30 @@ from asf.experiments.summary import config_stats
 __all__ = ["compare_markdown", "compare_methods", "result_file_name"]
 
 
-def compare_markdown(name: str, layout: str, results: Mapping[str, Results]) -> str:
-    """A table with steps, expansions and Q entries of every method, side by side.
+def _last_return(res: Results, last: int) -> float | None:
+    """Mean over runs of the team return (sum over agents) over the last ``last`` trials."""
+    rows = [r.returns_per_trial for r in res.runs]
+    if not rows or any(r is None for r in rows):
+        return None
+    per_run = [sum(sum(t) for t in r[-last:]) / last for r in rows if r is not None]
+    return sum(per_run) / len(per_run)
+
+
+def compare_markdown(
+    name: str, layout: str | None, results: Mapping[str, Results], *, figure: str = "compare.png"
+) -> str:
+    """A table with steps, returns, expansions and Q entries of every method, side by side.
 
     Parameters
     ----------
     name : str
         The world's name (or layout file).
-    layout : str
-        The layout text.
+    layout : str or None
+        The layout text (``None`` for an environment that is not a grid world).
     results : mapping of method to Results
         In the order the methods were asked for.
+    figure : str
+        The figure's file name, shown below the table.
     """
     stats = {m: config_stats(r) for m, r in results.items()}
     first = next(iter(results.values()))
@@ -39,25 +52,28 @@ def compare_markdown(name: str, layout: str, results: Mapping[str, Results]) -> 
         "for every method). Q entries: mean per agent at the end; the last column relates them "
         "to one-leap ASF-Q's where it was run.",
         "",
-        "```",
-        layout.strip("\n"),
-        "```",
-        "",
+    ]
+    if layout:
+        lines += ["```", layout.strip("\n"), "```", ""]
+    last = one.last_n
+    lines += [
         "| method | runs that expanded | median first-expansion trial | mean steps, last "
-        f"{next(iter(stats.values())).last_n} trials | total steps | greedy successes | "
+        f"{last} trials | mean return, last {last} trials | total steps | greedy successes | "
         "Q entries per agent | vs asf |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for m, st in stats.items():
         median = "–" if st.median_first is None else f"{st.median_first:g}"
         rel = "–" if ref is None or not ref.q_after else f"{st.q_after / ref.q_after:.0%}"
+        ret = _last_return(results[m], last)
+        shown = "–" if ret is None else f"{ret:.1f}"
         lines.append(
-            f"| {m} | {st.n_expanded}/{st.n_runs} | {median} | {st.last_mean:.2f} | "
+            f"| {m} | {st.n_expanded}/{st.n_runs} | {median} | {st.last_mean:.2f} | {shown} | "
             f"{st.total_mean:.0f} | {st.greedy_successes}/{st.n_runs} | {st.q_after:.0f} | {rel} |"
         )
     lines += ["", "Methods:", ""]
     lines += [f"- `{m}`: {r.method_description or m}" for m, r in results.items()]
-    lines += ["", "![compare.png](compare.png)", ""]
+    lines += ["", f"![{figure}]({figure})", ""]
     return "\n".join(lines)
 
 
@@ -117,8 +133,10 @@ def compare_methods(
         from asf.experiments import plots
 
         fig = plots.compare_figure(results, name=name)
-        files += plots.save_figure(fig, tmp / "compare", list(formats))
-        files.append(write_text_atomic(tmp / "compare.md", compare_markdown(name, layout, results)))
+        figures = plots.save_figure(fig, tmp / "compare", list(formats))
+        files += figures
+        text = compare_markdown(name, layout, results, figure=figures[0].name)
+        files.append(write_text_atomic(tmp / "compare.md", text))
         out.mkdir(parents=True, exist_ok=True)
         moved = []
         for f in files:

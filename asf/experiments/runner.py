@@ -348,20 +348,21 @@ def _trial(
         still = []
         finished = env.finished
         for i in active:
-            returns[i] += rewards[i]
-            if arrived[i]:
-                reached[i] = True
-            elif finished[i]:
+            r = rewards[i]
+            returns[i] += r
+            here = arrived[i]
+            if finished[i] and not here:
                 # Finished without arriving: the environment truncated this agent. Like the
                 # trial cap, no terminal update; the agent just stops.
                 actions[i] = 0
                 continue
-            a = agents[i].observe(rewards[i], joint, arrived[i], stream)
+            a = agents[i].observe(r, joint, here, stream)
             if a >= 0:
                 actions[i] = a
                 still.append(i)
-            else:
+            else:  # observe returns -1 exactly when the agent arrived
                 actions[i] = 0
+                reached[i] = True
         if not still:
             break
         active = still

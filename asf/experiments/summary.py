@@ -436,7 +436,11 @@ def summary_markdown(
     if not results:
         raise ValueError("no results to summarise")
     first = next(iter(results.values()))
-    params = {k: v for k, v in first.params.items() if k != "record_signals"}
+    params: dict[str, object] = {}
+    for res in results.values():  # every method's parameters, each once, in order of appearance
+        for k, v in res.params.items():
+            if k != "record_signals":
+                params.setdefault(k, v)
     out = [f"# {title or 'Reproduction of Buşoniu, De Schutter & Babuška (2005), section 4'}", ""]
     if command:
         out += [f"Produced by `{command}` (asf {first.asf_version}).", ""]
