@@ -744,7 +744,10 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
         with progress:
             records = _run_many(specs, workers, on_run=lambda _i, _r: progress.update())
     except RunsInterrupted as stop:
-        return _interrupted("asf run", _write_interrupted(out, specs, stop, file_name), stop)
+        written = _write_interrupted(out, specs, stop, file_name)
+        if written:  # what repeats the whole configuration, the unfinished runs included
+            written.append(write_text_atomic(out / "experiment.toml", experiment_toml(specs)))
+        return _interrupted("asf run", written, stop)
     results = [make_results(s, r) for s, r in zip(specs, records, strict=True)]
     try:
         out.mkdir(parents=True, exist_ok=True)

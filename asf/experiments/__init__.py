@@ -9,11 +9,14 @@ from asf.experiments.experiment import (
 )
 from asf.experiments.methods import (
     ENTRY_POINT_GROUP,
+    ROLES,
     Component,
     Method,
     MethodParameter,
     available_methods,
+    class_path,
     get_method,
+    import_object,
     make_agents,
     register_method,
 )
@@ -61,7 +64,15 @@ from asf.experiments.summary import (
     config_stats,
     summary_markdown,
 )
-from asf.experiments.tidy import CSV_DTYPES, export_csv, load, load_csv, runs_table
+from asf.experiments.tidy import (
+    CSV_DTYPES,
+    RUN_COLUMNS,
+    TRIAL_COLUMNS,
+    export_csv,
+    load,
+    load_csv,
+    runs_table,
+)
 
 __all__ = ["ENTRY_POINT_GROUP", "Component", "Method", "MethodParameter", "available_methods"]
 __all__ += ["get_method", "make_agents", "register_method"]
@@ -79,3 +90,5 @@ __all__ += ["compare_markdown", "compare_methods", "result_file_name"]
 __all__ += ["Experiment", "ExperimentError", "experiment_toml", "load_experiment"]
 __all__ += ["Progress", "format_duration"]
 __all__ += ["CSV_DTYPES", "export_csv", "load", "load_csv", "runs_table"]
+__all__ += ["ROLES", "class_path", "import_object"]
+__all__ += ["RUN_COLUMNS", "TRIAL_COLUMNS"]

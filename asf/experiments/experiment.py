@@ -26,11 +26,13 @@ the file that repeats it: every parameter explicit, the layout inline. ``asf run
 
 Examples
 --------
+>>> from asf._toml import loads
 >>> exp = Experiment.from_dict({"runs": 2, "trials": 3, "env": {"world": "a"},
 ...                             "methods": {"single": {}}})
 >>> [(s.method, s.n_runs, s.n_trials) for s in exp.specs()]
 [('single', 2, 3)]
->>> Experiment.from_dict(loads(experiment_toml(exp.specs()))).specs() == exp.specs()
+>>> again = Experiment.from_dict(loads(experiment_toml(exp.specs()))).specs()
+>>> [s.config() for s in again] == [s.config() for s in exp.specs()]
 True
 """
 
@@ -46,7 +48,7 @@ import attrs
 from asf._version import __version__
 from asf.experiments.methods import get_method
 from asf.experiments.parallel import RunSpec
-from asf.experiments.tomlio import dumps, load
+from asf._toml import TomlError, dumps, load
 
 __all__ = ["Experiment", "ExperimentError", "experiment_toml", "load_experiment"]
 
@@ -186,6 +188,9 @@ def load_experiment(path: str | os.PathLike[str]) -> Experiment:
     """
     try:
         doc = load(path)
+    except TomlError as exc:  # its message names the file already
+        raise ExperimentError(str(exc)) from None
+    try:
         return Experiment.from_dict(doc, base=Path(path).parent)
     except ValueError as exc:
         raise ExperimentError(f"{path}: {exc}") from None
@@ -217,7 +222,11 @@ def experiment_toml(specs: Sequence[RunSpec]) -> str:
     if not doc["record_signals"]:
         del doc["record_signals"]
     doc["env"] = _toml_value(first.env_config())
-    doc["methods"] = {s.method_name: _toml_value(s.resolved_params()) for s in specs}
+    # A parameter set to None is written "none" (Method.resolve reads it back as None); only
+    # None inside env kwargs, which TOML cannot hold, is left out.
+    doc["methods"] = {
+        s.method_name: {k: _toml_value(v) for k, v in s.resolved_params().items()} for s in specs
+    }
     header = (
         f"asf experiment, written by asf {__version__}: `asf run THIS_FILE` repeats these runs "
         "exactly."

@@ -46,7 +46,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FORMATS",
-    "PAGE_WIDTH",
     "PlotDependencyError",
     "compare_figure",
     "figure1",

@@ -38,10 +38,10 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 from _common import machine  # noqa: E402
-from wiring import METHODS, build_agents  # noqa: E402
+from wiring import METHODS, build_agents, resolve_params  # noqa: E402
 from worlds import DISTANT, WORLDS  # noqa: E402
 
-from asf.experiments import Params, run_trials  # noqa: E402
+from asf.experiments import run_trials  # noqa: E402
 from asf.qtable import Storage  # noqa: E402
 
 FIELDS = [
@@ -68,10 +68,10 @@ def one_run(
 ) -> dict[str, Any]:
     """Run once; return the CSV row."""
     t0 = time.perf_counter()
-    # Params.detector (the ΔQ decision rule) is recent; pass it only when asked for.
+    # The ΔQ decision rule (method asf's parameter "detector"): pass it only when asked for.
     options: dict[str, Any] = {} if detector is None else {"detector": detector}
     env, agents = build_agents(
-        WORLDS[world], method, seed, params=Params(**options), storage=cast(Storage, storage)
+        WORLDS[world], method, seed, params=options, storage=cast(Storage, storage)
     )
     res = run_trials(env, agents, trials, np.random.default_rng(seed), greedy_cap=100)
     far = DISTANT[world]
@@ -165,7 +165,7 @@ def _mean(xs: Sequence[float]) -> float | str:
 def markdown(title: str, command: str, summary: Sequence[dict[str, Any]]) -> str:
     """The summary as a Markdown page."""
     lines = [f"# {title}", "", f"Command: `{command}`", "", f"Machine: {machine()}", ""]
-    lines += [f"Params: `{json.dumps(Params().to_dict())}` (before `--detector`)", ""]
+    lines += [f"Parameters: `{json.dumps(resolve_params())}` (before `--detector`)", ""]
     if summary:
         head = list(summary[0])
         lines.append("| " + " | ".join(head) + " |")
@@ -189,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--detector",
         choices=["paper", "robust"],
         default=None,
-        help="ΔQ decision rule (Params.detector); default: Params()'s default",
+        help="ΔQ decision rule (method asf's parameter 'detector'); default: its default",
     )
     args = ap.parse_args(argv)
     jobs = [

@@ -6,7 +6,8 @@ update from its :class:`asf.stats.UpdateStats`, which :class:`asf.learners.QLamb
 (``TransitionQLambda`` is kept as its alias for these scripts; it was a stand-in before).
 
 Methods (:data:`METHODS`) build one agent per agent of a world, paper parameters throughout
-(:class:`asf.experiments.Params`), epsilon-greedy 0.3/N.
+(the defaults of the method ``asf``'s learner, ΔQ detector and exploration; a dict of its
+parameters overrides them, e.g. ``{"detector": "paper"}``), epsilon-greedy 0.3/N.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from asf.detectors.base import ConvergenceDetector
 from asf.detectors.cq import CQDetector, RewardReference
 from asf.envs import GridWorld
 from asf.envs.gridworld import Layout
-from asf.experiments import Params, make_agents, run_trials
+from asf.experiments import get_method, make_agents, run_trials
 from asf.exploration import EpsilonGreedy
 from asf.learners import QLambda
 from asf.qtable import Storage
@@ -34,9 +35,22 @@ __all__ = [
     "METHODS",
     "TransitionQLambda",
     "build_agents",
+    "resolve_params",
     "solo_layout",
     "solo_reference",
 ]
+
+
+def resolve_params(params: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Every parameter of method ``asf`` (learner, ΔQ detector, exploration), ``params`` over its
+    defaults (which are the paper's). Unknown names raise ``ValueError`` naming the allowed ones."""
+    return get_method("asf").resolve(params)
+
+
+def _method_params(method: str, params: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The entries of ``params`` that the registered ``method`` has (single/full: no detector)."""
+    names = {mp.name for mp in get_method(method).parameters()}
+    return {k: v for k, v in (params or {}).items() if k in names}
 
 
 #: QLambda reports key, action, reward and step in its UpdateStats now; the name is kept for the
@@ -65,42 +79,45 @@ def solo_layout(layout: str, agent: int) -> str:
 
 
 def solo_reference(
-    layout: str, agent: int, n_trials: int, seed: int, params: Params | None = None
+    layout: str, agent: int, n_trials: int, seed: int, params: Mapping[str, Any] | None = None
 ) -> RewardReference:
     """Rewards per (cell, action) of ``agent`` learning alone for ``n_trials`` trials.
 
     The solo run uses ``numpy.random.default_rng([seed, 7919, agent])``: the multi-agent run's
     generator is left untouched.
     """
-    p = params if params is not None else Params()
+    p = resolve_params(params)
     env = GridWorld(solo_layout(layout, agent))
     ref = RewardReference()
     focus = SingleAgentFocus(0, env.state_sizes)
     learner = _learner(focus, p, "dense")
-    ag = Agent(0, learner, focus, ref, EpsilonGreedy(p.epsilon0))
+    ag = Agent(0, learner, focus, ref, EpsilonGreedy(p["epsilon0"]))
     run_trials(env, [ag], n_trials, np.random.default_rng([seed, 7919, agent]))
     return ref
 
 
-def _learner(focus: StateFocus, p: Params, storage: Storage) -> QLambda:
+def _learner(focus: StateFocus, p: Mapping[str, Any], storage: Storage) -> QLambda:
     return TransitionQLambda(
         focus.n_keys,
         5,
-        alpha=p.alpha,
-        gamma=p.gamma,
-        lam=p.lam,
-        watkins=p.watkins,
-        trace_cutoff=p.trace_cutoff,
+        alpha=p["alpha"],
+        gamma=p["gamma"],
+        lam=p["lam"],
+        watkins=p["watkins"],
+        trace_cutoff=p["trace_cutoff"],
         storage=storage,
     )
 
 
-def _delta_q(p: Params) -> DeltaQDetector:
-    """The ΔQ detector exactly as make_agents builds it (its variant options if Params has them)."""
-    extra: dict[str, Any] = {}
-    if hasattr(p, "detector"):
-        extra = {"variant": p.detector, "plateau_drop": p.plateau_drop}
-    return DeltaQDetector(w=p.w, sigma=p.sigma, tau=p.tau, **extra)
+def _delta_q(p: Mapping[str, Any]) -> DeltaQDetector:
+    """The ΔQ detector exactly as the method ``asf`` builds it (``p`` from resolve_params)."""
+    return DeltaQDetector(
+        w=p["w"],
+        sigma=p["sigma"],
+        tau=p["tau"],
+        variant=p["detector"],
+        plateau_drop=p["plateau_drop"],
+    )
 
 
 #: Method name -> what it is.
@@ -128,19 +145,23 @@ def build_agents(
     method: str,
     seed: int,
     *,
-    params: Params | None = None,
+    params: Mapping[str, Any] | None = None,
     storage: Storage = "dense",
     solo_trials: int = 20,
     focus_options: Mapping[str, Any] | None = None,
     cq_options: Mapping[str, Any] | None = None,
 ) -> tuple[GridWorld, list[Agent]]:
-    """The world of ``layout`` and one agent per agent for ``method`` (:data:`METHODS`)."""
+    """The world of ``layout`` and one agent per agent for ``method`` (:data:`METHODS`).
+
+    ``params``: values of the method ``asf``'s parameters (:func:`resolve_params`); ``single`` and
+    ``full`` take those of them they have.
+    """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {', '.join(METHODS)}")
-    p = params if params is not None else Params()
+    p = resolve_params(params)
     env = GridWorld(layout)
     if method in ("single", "full", "asf"):
-        return env, make_agents(env, method, p, storage=storage)
+        return env, make_agents(env, method, _method_params(method, params), storage=storage)
     from asf.strategies import OneLeapFocus
 
     agents = []
@@ -159,6 +180,6 @@ def build_agents(
         else:
             detector = _delta_q(p)
         agents.append(
-            Agent(i, _learner(focus, p, storage), focus, detector, EpsilonGreedy(p.epsilon0))
+            Agent(i, _learner(focus, p, storage), focus, detector, EpsilonGreedy(p["epsilon0"]))
         )
     return env, agents

@@ -31,23 +31,21 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import attrs
 import numpy as np
 
 from asf.envs.gridworld import GridWorld
 from asf.envs.worlds import WORLDS
-from asf.experiments import Params, make_agents, run_trials
+from asf.experiments import get_method, make_agents, run_trials
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out"
 
 
-def parse_value(field: attrs.Attribute[Any], text: str) -> Any:
-    """Convert ``text`` to the type of a :class:`Params` field."""
-    default = field.default
+def parse_value(name: str, default: Any, text: str) -> Any:
+    """Convert ``text`` to the type of a parameter whose default is ``default``."""
     if isinstance(default, bool):
         if text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{field.name} must be true or false, got {text!r}")
+            raise ValueError(f"{name} must be true or false, got {text!r}")
         return text.lower() in ("true", "1")
     if isinstance(default, int):
         return int(text)
@@ -56,23 +54,35 @@ def parse_value(field: attrs.Attribute[Any], text: str) -> Any:
     return text
 
 
-def make_params(settings: Sequence[str]) -> Params:
-    """``Params`` with ``name=value`` overrides."""
-    fields = {f.name: f for f in attrs.fields(Params)}
+def make_params(settings: Sequence[str]) -> dict[str, Any]:
+    """Every parameter of the method ``asf`` (learner, ΔQ detector, exploration; the paper's
+    defaults), with ``name=value`` overrides (e.g. ``detector=paper``, ``w=512``)."""
+    method = get_method("asf")
+    defaults = method.resolve()
     kw: dict[str, Any] = {}
     for s in settings:
         name, _, value = s.partition("=")
-        if name not in fields:
-            raise SystemExit(f"unknown parameter {name!r}; allowed: {', '.join(fields)}")
-        kw[name] = parse_value(fields[name], value)
-    return Params(**kw)
+        if name not in defaults:
+            raise SystemExit(f"unknown parameter {name!r}; allowed: {', '.join(defaults)}")
+        kw[name] = parse_value(name, defaults[name], value)
+    try:
+        method.make_agents(GridWorld(WORLDS["a"]), kw)  # the components' validators check kw
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
+    return method.resolve(kw)
+
+
+def method_params(method: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The entries of ``params`` that ``method`` has (``single`` and ``full`` have no detector)."""
+    names = {mp.name for mp in get_method(method).parameters()}
+    return {k: v for k, v in params.items() if k in names}
 
 
 def one_run(job: tuple[str, str, str, dict[str, Any], int, int]) -> dict[str, Any]:
     """One run; returns a plain-data row."""
     name, layout, method, params, seed, trials = job
     env = GridWorld(layout)
-    agents = make_agents(env, method, Params(**params))
+    agents = make_agents(env, method, method_params(method, params))
     res = run_trials(env, agents, trials, np.random.default_rng(seed), greedy_cap=100)
     first = min((e.trial for e in res.expansions), default=None)
     return {
@@ -110,7 +120,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def run_all(
     worlds: dict[str, str],
     methods: Sequence[str],
-    params: Params,
+    params: dict[str, Any],
     runs: int,
     trials: int,
     seed0: int = 0,
@@ -118,7 +128,7 @@ def run_all(
 ) -> list[dict[str, Any]]:
     """Every run of every (world, method), in a deterministic order."""
     jobs = [
-        (name, layout, m, params.to_dict(), seed0 + r, trials)
+        (name, layout, m, dict(params), seed0 + r, trials)
         for name, layout in worlds.items()
         for m in methods
         for r in range(runs)
@@ -154,7 +164,7 @@ def group(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [summarise(v) for v in keys.values()]
 
 
-def write(tag: str, rows: list[dict[str, Any]], params: Params, argv: Sequence[str]) -> str:
+def write(tag: str, rows: list[dict[str, Any]], params: dict[str, Any], argv: Sequence[str]) -> str:
     """Write ``out/<tag>.csv`` and ``out/<tag>.md``; return the table."""
     OUT.mkdir(exist_ok=True)
     with open(OUT / f"{tag}.csv", "w", newline="") as fh:
@@ -167,7 +177,7 @@ def write(tag: str, rows: list[dict[str, Any]], params: Params, argv: Sequence[s
     md = table(group(rows))
     with open(OUT / f"{tag}.md", "w") as fh:
         fh.write(f"# {tag}\n\nCommand: `python benchmarks/detector/rates.py {' '.join(argv)}`\n\n")
-        fh.write(f"Params: `{json.dumps(params.to_dict())}`\n\n{md}")
+        fh.write(f"Parameters: `{json.dumps(params)}`\n\n{md}")
     return md
 
 
@@ -181,7 +191,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0, help="run r uses seed + r")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="Params fields")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="NAME=VALUE",
+        help="parameters of method asf (single/full take theirs)",
+    )
     ap.add_argument("--tag", default=None, help="output file stem (default: no files)")
     args = ap.parse_args(argv)
     params = make_params(args.set)

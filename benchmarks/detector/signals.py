@@ -18,12 +18,12 @@ import math
 from typing import Any
 
 import numpy as np
-from rates import OUT, make_params
+from rates import OUT, make_params, method_params
 
 from asf.agent import Agent
 from asf.detectors.delta_q import DeltaQDetector
 from asf.envs.worlds import world
-from asf.experiments import Params, make_agents, run_trials
+from asf.experiments import make_agents, run_trials
 from asf.stats import UpdateStats, Verdict
 
 
@@ -42,13 +42,19 @@ class Tap(DeltaQDetector):
         return v
 
 
-def record(name: str, seed: int, params: Params, trials: int) -> list[dict[str, Any]]:
-    """Samples of every agent's detector, single-agent focus, one run."""
+def record(name: str, seed: int, params: dict[str, Any], trials: int) -> list[dict[str, Any]]:
+    """Samples of every agent's detector, single-agent focus, one run.
+
+    ``params``: every parameter of method ``asf`` (:func:`rates.make_params`); the learner and
+    exploration take theirs, the recording detector ``w``, ``sigma`` and ``tau``.
+    """
     env = world(name)
-    agents = make_agents(env, "single", params)
+    agents = make_agents(env, "single", method_params("single", params))
     taps = []
     for ag in agents:
-        tap = Tap(w=params.w, sigma=params.sigma, tau=params.tau, variant="paper", record=True)
+        tap = Tap(
+            w=params["w"], sigma=params["sigma"], tau=params["tau"], variant="paper", record=True
+        )
         tap.trials = []
         tap.agent = ag
         ag.detector = tap

@@ -4,7 +4,7 @@ Methods are named by a spec string ``name[:key=value,...]``:
 
 ``single``, ``full``, ``asf``
     :func:`asf.experiments.make_agents` (``asf`` is the one-leap method with the project's default
-    detector); keys are :class:`asf.experiments.Params` fields, e.g. ``asf:w=512``.
+    detector); keys are the method's parameters (``asf methods NAME``), e.g. ``asf:w=512``.
 ``region``
     :class:`asf.strategies.region.RegionFocus` driven by
     :class:`asf.detectors.per_state.PerStateDeltaQDetector`. Keys: ``w``, ``sigma``, ``tau``,
@@ -43,7 +43,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import attrs
 import numpy as np
 
 from asf.agent import Agent, ExpansionEvent
@@ -52,7 +51,7 @@ from asf.detectors.base import ConvergenceDetector
 from asf.detectors.per_state import PerStateDeltaQDetector
 from asf.envs import GridWorld
 from asf.envs.worlds import WORLDS
-from asf.experiments import Params, make_agents, run_trials
+from asf.experiments import get_method, make_agents, run_trials
 from asf.exploration import EpsilonGreedy
 from asf.learners import QLambda
 from asf.stats import Verdict
@@ -175,14 +174,15 @@ def _per_state_detector(
     )
 
 
-def _params(kv: dict[str, str]) -> Params:
-    """:class:`Params` with ``key=value`` overrides converted to the fields' types."""
-    fields = {f.name: f for f in attrs.fields(Params)}
+def _params(method: str, kv: dict[str, str]) -> dict[str, Any]:
+    """Values of the registered ``method``'s parameters from ``key=value`` texts, converted to
+    the types of the defaults."""
+    defaults = get_method(method).resolve()
     kw: dict[str, Any] = {}
     for k, v in kv.items():
-        if k not in fields:
-            raise SystemExit(f"unknown Params field {k!r}; allowed: {', '.join(fields)}")
-        default = fields[k].default
+        if k not in defaults:
+            raise SystemExit(f"unknown parameter {k!r} of {method}; allowed: {', '.join(defaults)}")
+        default = defaults[k]
         if isinstance(default, bool):
             kw[k] = v in ("1", "true")
         elif isinstance(default, int):
@@ -191,7 +191,7 @@ def _params(kv: dict[str, str]) -> Params:
             kw[k] = float(v)
         else:
             kw[k] = v
-    return Params(**kw)
+    return kw
 
 
 _KNOWN = {
@@ -207,13 +207,13 @@ def build_agents(env: GridWorld, spec: str) -> list[Agent]:
     """Agents of one method spec (see the module docstring)."""
     name, kv = parse_spec(spec)
     if name in ("single", "full", "asf"):
-        return make_agents(env, name, _params(kv))
+        return make_agents(env, name, _params(name, kv))
     if name not in _KNOWN:
         raise SystemExit(f"unknown method {name!r}; allowed: single full asf {' '.join(_KNOWN)}")
     unknown = set(kv) - _KNOWN[name]
     if unknown:
         raise SystemExit(f"unknown keys {sorted(unknown)} for {name}; allowed: {_KNOWN[name]}")
-    p = Params()
+    p = get_method("asf").resolve()  # the paper's learning parameters
     per_state = name in ("region", "leap-ps", "leap-g")
     agents: list[Agent] = []
     for i in range(env.n_agents):
@@ -245,16 +245,16 @@ def build_agents(env: GridWorld, spec: str) -> list[Agent]:
         learner = QLambda(
             focus.n_keys,
             env.n_actions[i],
-            alpha=p.alpha,
-            gamma=p.gamma,
-            lam=p.lam,
-            watkins=p.watkins,
-            trace_cutoff=p.trace_cutoff,
+            alpha=p["alpha"],
+            gamma=p["gamma"],
+            lam=p["lam"],
+            watkins=p["watkins"],
+            trace_cutoff=p["trace_cutoff"],
             record_by_state=per_state,
             state_of_key=focus.local_state if per_state else None,
         )
         cls = KeepAgent if kv.get("keep", "0") == "1" else Agent
-        agents.append(cls(i, learner, focus, detector, EpsilonGreedy(p.epsilon0)))
+        agents.append(cls(i, learner, focus, detector, EpsilonGreedy(p["epsilon0"])))
     return agents
 
 

@@ -148,7 +148,7 @@ def loads(text: str) -> dict[str, Any]:
     >>> loads("a = 1\\nb = \\n")
     Traceback (most recent call last):
         ...
-    asf.experiments.tomlio.TomlError: invalid TOML: Invalid value (at line 2, column 5)
+    asf._toml.TomlError: invalid TOML: Invalid value (at line 2, column 5)
     """
     return _parse(text, None)
 

@@ -1,4 +1,4 @@
-"""asf.experiments.tomlio: TOML reading (tomllib/tomli) and the dependency-free emitter."""
+"""asf._toml: TOML reading (tomllib/tomli) and the dependency-free emitter."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from asf.experiments import tomlio
-from asf.experiments.tomlio import MAX_BYTES, TomlError, dump, dumps, load, loads
+from asf import _toml as tomlio
+from asf._toml import MAX_BYTES, TomlError, dump, dumps, load, loads
 
 # -- strict comparison ---------------------------------------------------------------------------
 
