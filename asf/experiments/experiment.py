@@ -45,10 +45,10 @@ from typing import Any
 
 import attrs
 
+from asf._toml import TomlError, dumps, load
 from asf._version import __version__
 from asf.experiments.methods import get_method
 from asf.experiments.parallel import RunSpec
-from asf._toml import TomlError, dumps, load
 
 __all__ = ["Experiment", "ExperimentError", "experiment_toml", "load_experiment"]
 

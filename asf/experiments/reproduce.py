@@ -205,11 +205,20 @@ def reproduce_paper(
                 os.replace(f, out / f.name)
             raise
         ordered = {k: results[k] for k in keys}
-        fig1 = plots.figure1({w: ordered[w, "single"] for w in FIGURE1_WORLDS})
-        files += plots.save_figure(fig1, tmp / "figure1", list(formats))
-        files += plots.save_figure(plots.figure3(ordered), tmp / "figure3", list(formats))
-        text = summary_markdown(ordered, command=command, figures=FIGURE_CAPTIONS)
-        files.append(write_text_atomic(tmp / "summary.md", text))
+        n_results = len(files)
+        try:
+            fig1 = plots.figure1({w: ordered[w, "single"] for w in FIGURE1_WORLDS})
+            files += plots.save_figure(fig1, tmp / "figure1", list(formats))
+            files += plots.save_figure(plots.figure3(ordered), tmp / "figure3", list(formats))
+            text = summary_markdown(ordered, command=command, figures=FIGURE_CAPTIONS)
+            files.append(write_text_atomic(tmp / "summary.md", text))
+        except KeyboardInterrupt:
+            # Every run finished: keep the results files, drop the figures and the summary.
+            out.mkdir(parents=True, exist_ok=True)
+            for f in files[:n_results]:
+                os.replace(f, out / f.name)
+            records = [list(results[k].runs) for k in keys]
+            raise RunsInterrupted(records, [True] * len(keys)) from None
         out.mkdir(parents=True, exist_ok=True)
         placed = []
         for f in files:

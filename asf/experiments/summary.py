@@ -458,12 +458,14 @@ def summary_markdown(
         "",
     ]
     worlds: dict[str, dict[str, ConfigStats]] = {}
-    layouts: dict[str, str] = {}
+    layouts: dict[str, str | None] = {}
     for (w, m), res in results.items():
         worlds.setdefault(w, {})[m] = config_stats(res)
         layouts[w] = res.layout
     for w, ws in worlds.items():
-        out += [f"## World {WORLD_TITLES.get(w, w)}", "", "```", layouts[w], "```", ""]
+        out += [f"## World {WORLD_TITLES.get(w, w)}", ""]
+        if layouts[w]:
+            out += ["```", str(layouts[w]), "```", ""]
         out += _table(ws)
         out.append("")
     for name, caption in figures:

@@ -100,3 +100,25 @@ def test_figure1_refuses_results_without_signals(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="hold no detector signals"):
         figure1({"a": res}, tmp_path / "f.png")
     assert not (tmp_path / "f.png").exists()
+
+
+def test_ctrl_c_while_drawing_keeps_every_finished_result(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from asf.experiments import RunsInterrupted
+
+    def interrupted(*_a: object, **_k: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots_module, "figure1", interrupted)
+    out = tmp_path / "out"
+    specs = reproduce_specs(n_runs=2, n_trials=3)
+    with pytest.raises(RunsInterrupted) as stop:
+        reproduce_paper(out, specs)
+    assert stop.value.complete == [True] * len(specs)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(f"results-{s.world}-{s.method_name}.json" for s in specs)
+    for name in names:
+        res = read_results(out / name)
+        assert not res.partial and res.n_runs == 2
+    assert not list(tmp_path.glob(".out.*")), "temporary folder left behind"
