@@ -51,7 +51,7 @@ import attrs
 
 from asf._special import betainc
 from asf._validate import in_open, positive_int
-from asf.components import BuildContext
+from asf.components import BuildContext, param
 from asf.detectors.base import ConvergenceDetector
 from asf.stats import UpdateStats, Verdict
 
@@ -270,13 +270,29 @@ class CQDetector(ConvergenceDetector):
     state_of_key: Callable[[int], int] | None = attrs.field(
         default=None, validator=_check_callable, repr=False
     )
-    window: int = attrs.field(default=16, validator=positive_int("window", 2))
-    significance: float = attrs.field(default=0.001, validator=in_open("significance", 0.0, 1.0))
+    window: int = param(
+        16,
+        validator=positive_int("window", 2),
+        help="recent rewards per (state, action) pair that are tested (>= 2)",
+    )
+    significance: float = param(
+        0.001,
+        validator=in_open("significance", 0.0, 1.0),
+        help="two-sided level of each test, in (0, 1)",
+    )
     reference: RewardReference | None = attrs.field(
         default=None, validator=_check_reference, repr=False
     )
-    reference_samples: int = attrs.field(default=16, validator=positive_int("reference_samples", 2))
-    min_reference: int = attrs.field(default=2, validator=positive_int("min_reference", 1))
+    reference_samples: int = param(
+        16,
+        validator=positive_int("reference_samples", 2),
+        help="without a reference: rewards of a pair that form its reference before it is tested",
+    )
+    min_reference: int = param(
+        2,
+        validator=positive_int("min_reference", 1),
+        help="with a reference: pairs recorded fewer times are not tested",
+    )
     flagged: dict[Pair, tuple[float, float]] = attrs.field(init=False, factory=dict, repr=False)
     _z2: float = attrs.field(init=False, default=0.0, repr=False)
     _ref: dict[Pair, tuple[int, float, float]] = attrs.field(init=False, factory=dict, repr=False)
@@ -377,4 +393,3 @@ class CQDetector(ConvergenceDetector):
             f"rewards of (state {state}, action {action}): window mean {mean1:.4g} vs reference "
             f"{mean2:.4g} (n={n2i}), Welch t={t:.3g}, p={p:.2g}",
         )
-

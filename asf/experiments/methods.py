@@ -19,8 +19,8 @@ Examples
 --------
 >>> from asf.experiments import get_method
 >>> m = get_method("region")
->>> [p.name for p in m.parameters()][:3]
-['radius', 'region_w', 'region_sigma']
+>>> [p.name for p in m.parameters()][:5]
+['radius', 'unlocalised', 'grow', 'region_w', 'region_sigma']
 >>> from asf.envs import paper_world
 >>> [a.learner.table.n_entries for a in make_agents(paper_world("c"), "full")]
 [6480, 6480]
@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import logging
 import os
+import re
 import sys
 import types
 import typing
@@ -40,7 +42,7 @@ from typing import Any
 import attrs
 
 from asf.agent import Agent
-from asf.components import BuildContext, Parameter, parameters
+from asf.components import BuildContext, Parameter, parameters, params_class
 from asf.detectors.delta_q import DeltaQDetector
 from asf.detectors.never import NeverDetector
 from asf.detectors.per_state import PerStateDeltaQDetector
@@ -342,19 +344,85 @@ class Method:
 
         Components are built in the order focus, detector, learner, exploration, each with
         ``cls.from_context(ctx, **params)`` (:class:`~asf.components.BuildContext`).
+        A component that declares its parameters in a nested ``Params`` class (the foci) has
+        them checked by that class's validators first. A validator names the component's own
+        field; where the method exposes that field under another name
+        (``Component(rename=...)``), the error names the option instead.
         """
         params = self.component_params(values)
+        for role, comp in self.components().items():
+            params[role] = _validated(comp, params[role])
         agents = []
         for i in range(env.n_agents):
             ctx = BuildContext(env, i, storage)
-            focus = self.focus.cls.from_context(ctx, **params["focus"])  # type: ignore[attr-defined]
+            focus = _build(self.focus, ctx, params["focus"])
             ctx = attrs.evolve(ctx, focus=focus)
-            detector = self.detector.cls.from_context(ctx, **params["detector"])  # type: ignore[attr-defined]
+            detector = _build(self.detector, ctx, params["detector"])
             ctx = attrs.evolve(ctx, detector=detector)
-            learner = self.learner.cls.from_context(ctx, **params["learner"])  # type: ignore[attr-defined]
-            exploration = self.exploration.cls.from_context(ctx, **params["exploration"])  # type: ignore[attr-defined]
+            learner = _build(self.learner, ctx, params["learner"])
+            exploration = _build(self.exploration, ctx, params["exploration"])
             agents.append(Agent(i, learner, focus, detector, exploration))
         return agents
+
+
+def _validated(comp: Component, params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` checked (and converted) by ``comp.cls``'s nested ``Params`` class, if any.
+
+    An attrs component validates its own fields when built; a focus is not an attrs class, so
+    the validators it declares in ``Params`` would otherwise never run.
+    """
+    owner = params_class(comp.cls)
+    if owner is None or owner is comp.cls:
+        return params
+    declared = {p.name for p in parameters(comp.cls)}
+    given = {k: v for k, v in params.items() if k in declared}
+    try:
+        checked = owner(**given)
+    except (ValueError, TypeError) as exc:
+        renamed = _renamed_error(exc, comp.rename, params)
+        if renamed is None:
+            raise
+        raise renamed from exc
+    return {**params, **{k: getattr(checked, k) for k in given}}
+
+
+def _build(comp: Component, ctx: BuildContext, params: dict[str, Any]) -> Any:
+    """``comp.cls.from_context(ctx, **params)``, its errors naming the method's option names."""
+    try:
+        return comp.cls.from_context(ctx, **params)  # type: ignore[attr-defined]
+    except (ValueError, TypeError) as exc:
+        renamed = _renamed_error(exc, comp.rename, params)
+        if renamed is None:
+            raise
+        raise renamed from exc
+
+
+def _renamed_error(
+    exc: Exception, rename: Mapping[str, str], params: Mapping[str, Any]
+) -> Exception | None:
+    """``exc`` with every whole-word field name of ``rename`` replaced by its option name, or
+    ``None`` if nothing is renamed (or the exception cannot be rebuilt from a message).
+
+    The ``repr`` of the string values given (``got 'w'``) is left as it is.
+    """
+    if not rename:
+        return None
+    text = str(exc)
+    values = sorted({repr(v) for v in params.values() if isinstance(v, str)}, key=len, reverse=True)
+    held = {f"\x00{i}\x00": r for i, r in enumerate(values)}
+    for token, r in held.items():
+        text = text.replace(r, token)
+    names = sorted(rename, key=len, reverse=True)
+    pattern = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, names)) + r")(?!\w)")
+    new = pattern.sub(lambda m: rename[m.group(1)], text)
+    for token, r in held.items():
+        new = new.replace(token, r)
+    if new == str(exc):
+        return None
+    try:
+        return type(exc)(new)
+    except Exception:  # an exception class that is not built from a message: keep the original
+        return None
 
 
 def _plain(value: Any) -> Any:
@@ -409,22 +477,40 @@ def _load_entry_points() -> None:
     if _ENTRY_POINTS_LOADED:
         return
     _ENTRY_POINTS_LOADED = True
+    log = logging.getLogger("asf")
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _REGISTRY:
-            continue
-        try:
-            obj = ep.load()
-        except Exception as exc:  # a broken plugin must not break asf
-            import logging
-
-            logging.getLogger("asf").warning(
-                "cannot load method %r (%s): %s", ep.name, ep.value, exc
+            log.warning(
+                "method %r of entry point %s ignored: a method of that name is registered "
+                "already (from %s)",
+                ep.name,
+                ep.value,
+                _REGISTRY[ep.name][1],
             )
             continue
-        if isinstance(obj, Method):
+        # a broken plugin must not break asf: it is logged and left out
+        try:
+            obj = ep.load()
+        except Exception as exc:
+            log.warning("cannot load method %r (%s): %s", ep.name, ep.value, exc)
+            continue
+        if not isinstance(obj, Method):
+            log.warning(
+                "method %r of entry point %s ignored: it is a %s, not an asf.experiments.Method",
+                ep.name,
+                ep.value,
+                type(obj).__name__,
+            )
+            continue
+        try:
+            if ":" in ep.name:
+                raise ValueError(f"method names cannot contain ':', got {ep.name!r}")
             if obj.name != ep.name:
                 obj = attrs.evolve(obj, name=ep.name)
-            _REGISTRY[ep.name] = (obj, f"entry point {ep.value}")
+        except ValueError as exc:
+            log.warning("method %r of entry point %s ignored: %s", ep.name, ep.value, exc)
+            continue
+        _REGISTRY[ep.name] = (obj, f"entry point {ep.value}")
 
 
 def available_methods() -> dict[str, tuple[Method, str]]:

@@ -156,7 +156,7 @@ class AgentwiseFocus(ComponentFocus):
         )
         window: int | None = param(
             4096,
-            validator=attrs.validators.optional(positive_int("window", 1)),
+            validator=attrs.validators.optional(positive_int("window", 2)),
             help="updates the relevance statistics cover; none: all since the last expansion",
         )
         min_samples: int = param(

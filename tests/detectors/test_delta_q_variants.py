@@ -30,7 +30,7 @@ from asf.envs.worlds import (
     WORLDS,
     world,
 )
-from asf.experiments import Params, make_agents, run_trials
+from asf.experiments import get_method, make_agents, run_trials
 from asf.stats import UpdateStats, Verdict
 from asf.testing import check_detector
 from tests import hyp
@@ -251,10 +251,16 @@ def test_reason_names_the_floor() -> None:
 # -- parameters ---------------------------------------------------------------------------------
 
 
+#: The methods whose ΔQ detector's rule is the option ``detector``.
+RULED = ("asf", "agentwise", "asf-contract")
+
+
 def test_default_variant_is_robust() -> None:
     assert DeltaQDetector().variant == "robust"
-    assert Params().detector == "robust"
     assert set(VARIANTS) == {"paper", "robust"}
+    for method in RULED:
+        assert get_method(method).resolve()["detector"] == "robust"
+        assert [a.detector.variant for a in make_agents(world("b"), method)] == ["robust"] * 2
 
 
 @pytest.mark.parametrize("bad", ["literal", "", "Paper", None, 1])
@@ -262,29 +268,33 @@ def test_unknown_variant_names_the_allowed_ones(bad: object) -> None:
     with pytest.raises(ValueError, match=r"variant must be one of robust, paper") as exc:
         DeltaQDetector(variant=bad)  # type: ignore[arg-type]
     assert repr(bad) in str(exc.value)
-    with pytest.raises(ValueError, match=r"detector must be one of robust, paper"):
-        Params(detector=bad)  # type: ignore[arg-type]
+    for method in RULED:
+        with pytest.raises(ValueError, match=r"detector must be one of robust, paper") as exc:
+            make_agents(world("b"), method, {"detector": bad})
+        assert repr(bad) in str(exc.value)
 
 
 @pytest.mark.parametrize("bad", [0.0, 1.0, -0.1, 1.5, math.nan])
 def test_plateau_drop_out_of_range(bad: float) -> None:
     with pytest.raises(ValueError, match=r"plateau_drop must be"):
         DeltaQDetector(plateau_drop=bad)
-    with pytest.raises(ValueError, match=r"plateau_drop must be"):
-        Params(plateau_drop=bad)
+    for method in RULED:
+        with pytest.raises(ValueError, match=r"plateau_drop must be"):
+            make_agents(world("b"), method, {"plateau_drop": bad})
 
 
 @pytest.mark.parametrize("bad", ["0.25", True, None])
 def test_plateau_drop_wrong_type(bad: object) -> None:
     with pytest.raises(TypeError, match=r"plateau_drop must be a real number"):
         DeltaQDetector(plateau_drop=bad)  # type: ignore[arg-type]
-    with pytest.raises(TypeError, match=r"plateau_drop must be a real number"):
-        Params(plateau_drop=bad)  # type: ignore[arg-type]
+    for method in RULED:
+        with pytest.raises(TypeError, match=r"plateau_drop must be a real number"):
+            make_agents(world("b"), method, {"plateau_drop": bad})
 
 
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_make_agents_builds_the_chosen_rule(variant: str) -> None:
-    p = Params(detector=variant, plateau_drop=0.4, w=64, sigma=8, tau=0.2)  # type: ignore[arg-type]
+    p = {"detector": variant, "plateau_drop": 0.4, "w": 64, "sigma": 8, "tau": 0.2}
     for ag in make_agents(world("b"), "asf", p):
         det = ag.detector
         assert isinstance(det, DeltaQDetector)
