@@ -262,7 +262,9 @@ class RunSpec:
         method = self.method_obj
         return {
             "env": self.env_config(),
-            "method": {"name": self.method_name, **method.describe(self.params)},
+            # the name the method was asked for ("module:attr" for a user's method), which
+            # get_method resolves again; describe() alone gives the Method's own name
+            "method": {**method.describe(self.params), "name": self.method_name},
             "params": self.resolved_params(),
             "run": self.run_settings(),
             "versions": {
@@ -367,9 +369,11 @@ def _check_size(spec: RunSpec, env: MultiAgentEnv) -> None:
     joint = math.prod(env.state_sizes) * max(env.n_actions)
     if joint <= DENSE_LIMIT:
         return
+    # Build lazily (no rows allocated) to see what the dense tables would hold: the initial
+    # focus's keys, and the joint space if the focus can still expand.
     probe = spec.method_obj.make_agents(env, spec.params, storage="lazy")
     if all(ag.focus.exhausted for ag in probe) and all(
-        ag.learner.table.n_entries <= DENSE_LIMIT for ag in probe
+        ag.focus.n_keys * env.n_actions[ag.index] <= DENSE_LIMIT for ag in probe
     ):
         return
     raise ValueError(
@@ -492,7 +496,8 @@ def run_many(
     on_done : callable, optional
         Called as ``on_done(i, records)`` as soon as every run of ``specs[i]`` is done.
     on_run : callable, optional
-        Called as ``on_run(i, record)`` after every finished run (progress).
+        Called as ``on_run(i, record)`` after every finished run (progress), after ``on_done``
+        when that run was the last of ``specs[i]``.
 
     Returns
     -------
@@ -511,10 +516,12 @@ def run_many(
 
     def collect(i: int, rec: RunRecord) -> None:
         got[i][rec.run] = rec
-        if on_run is not None:
-            on_run(i, rec)
+        # on_done first: an interrupt in on_run (a progress bar's update) must not leave a
+        # configuration that finished (complete in RunsInterrupted) without its on_done.
         if len(got[i]) == specs[i].n_runs and on_done is not None:
             on_done(i, [got[i][r] for r in range(specs[i].n_runs)])
+        if on_run is not None:
+            on_run(i, rec)
 
     def ordered() -> list[list[RunRecord]]:
         return [[g[r] for r in sorted(g)] for g in got]
@@ -570,7 +577,7 @@ def make_results(spec: RunSpec, records: Sequence[RunRecord], *, partial: bool =
     method = spec.method_obj
     return Results(
         world=spec.world,
-        layout=layout,  # type: ignore[arg-type]
+        layout=layout,
         layout_file=spec.layout_file if spec.layout is not None else None,
         method=spec.method_name,
         method_description=method.description,

@@ -196,10 +196,14 @@ def reproduce_paper(
             run_many(specs, workers, done, on_run)
         except RunsInterrupted as stop:
             for i, (spec, recs) in enumerate(zip(specs, stop.records, strict=True)):
-                if not stop.complete[i] and recs:
-                    res = make_results(spec, recs, partial=True)
-                    name = f"results-{spec.world}-{spec.method_name}.json"
-                    files.append(write_results(tmp / name, res))
+                name = f"results-{spec.world}-{spec.method_name}.json"
+                if not recs or (stop.complete[i] and (tmp / name).exists()):
+                    continue
+                # partial, or complete but interrupted before its file was written
+                res = make_results(spec, recs, partial=not stop.complete[i])
+                written = write_results(tmp / name, res)
+                if written not in files:
+                    files.append(written)
             out.mkdir(parents=True, exist_ok=True)
             for f in files:
                 os.replace(f, out / f.name)

@@ -11,8 +11,12 @@ never sees half a file.
 Examples
 --------
 >>> import tempfile, pathlib
+>>> greedy = {"steps": 5, "returns": [6.0, 7.0], "reached": [True, True], "success": True,
+...           "collisions": 0}
 >>> run = RunRecord(run=0, seed=7, steps_per_trial=[9, 5], expansions=[], q_entries=[2, 2],
-...                 greedy_steps=5)
+...                 greedy_steps=5, returns_per_trial=[[2.0, 3.0], [6.0, 7.0]],
+...                 reached_per_trial=[[True, True], [True, True]],
+...                 collisions_per_trial=[1, 0], greedy=greedy)
 >>> res = Results(world="tiny", layout="0a\\n1b", layout_file=None, method="single",
 ...               method_description="", params={"n_trials": 2}, seed=0, seed_derivation="",
 ...               env={"n_agents": 2}, q_entries_initial=[2, 2], runs=[run])
@@ -129,8 +133,9 @@ class Results:
     ----------
     world : str or None
         Name of the world in :data:`asf.envs.WORLDS`, ``None`` for a layout file.
-    layout : str
-        The layout, as :meth:`asf.envs.Layout.render` draws it (re-parseable).
+    layout : str or None
+        The layout, as :meth:`asf.envs.Layout.render` draws it (re-parseable); ``None`` for an
+        environment that is not a grid world.
     layout_file : str or None
         The layout file given on the command line, ``None`` for a named world.
     method : str
@@ -159,12 +164,13 @@ class Results:
         into the experiment file that repeats the runs.
     partial : bool
         ``True`` if the command was interrupted: ``runs`` holds only the runs that finished.
-    n_runs_planned : int or None
-        Runs asked for (differs from ``n_runs`` only in a partial file).
+    n_runs_planned : int
+        Runs asked for (differs from ``n_runs`` only in a partial file); ``None`` when building
+        stands for ``n_runs``.
     """
 
     world: str | None
-    layout: str
+    layout: str | None
     layout_file: str | None
     method: str
     method_description: str
@@ -178,6 +184,12 @@ class Results:
     config: dict[str, Any] = attrs.field(factory=dict)
     partial: bool = False
     n_runs_planned: int | None = None
+
+    def __attrs_post_init__(self) -> None:
+        # None stands for "as many as there are", which is what the file records: a Results
+        # written and read back must be equal to itself.
+        if self.n_runs_planned is None:
+            object.__setattr__(self, "n_runs_planned", len(self.runs))
 
     @property
     def name(self) -> str:
@@ -391,6 +403,7 @@ def validate_results(doc: Any) -> None:
     if n_runs != len(runs):
         raise ResultsFormatError(f"n_runs is {n_runs} but runs has {len(runs)} entries")
     partial = False
+    planned = n_runs
     if version >= 2:
         partial = _need(doc, "partial", "results")
         if not isinstance(partial, bool):
@@ -407,6 +420,8 @@ def validate_results(doc: Any) -> None:
         if partial:
             if index <= previous:
                 raise _fail(f"{where}.run", f"more than {previous} (runs are in order)", index)
+            if index >= planned:
+                raise _fail(f"{where}.run", f"less than {planned} (n_runs_planned)", index)
         elif index != i:
             raise _fail(f"{where}.run", f"{i} (runs are in order)", run["run"])
         previous = index
@@ -463,6 +478,8 @@ def _validate_v2_run(run: Mapping[str, Any], where: str, n_trials: int, n_agents
         if len(hits) != n_trials:
             raise _fail(f"{where}.collisions_per_trial", f"{n_trials} entries", hits)
     greedy = _need(run, "greedy", where)
+    if greedy is None and run["greedy_steps"] is not None:
+        raise _fail(f"{where}.greedy_steps", "null (no greedy trial)", run["greedy_steps"])
     if greedy is not None:
         gw = f"{where}.greedy"
         greedy = _dict(greedy, gw)

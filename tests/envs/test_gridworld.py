@@ -94,13 +94,18 @@ def test_random_play_keeps_the_rules(
     assert lay.goals == tuple(r * lay.width + c for r, c in spec.goals)
     pos = list(env.reset())
     assert pos == list(lay.starts)
+    assert env.trial_info() == {"collisions": 0}
     arrivals = [0] * n
     n_collisions = 0
+    collision_steps = 0
     for actions in data.draw(hyp.action_sequences(n, max_size=80)):
         fin = env.finished
         new, rew, arrived = env.step(list(actions))
         exp_pos, exp_rew, exp_arr = reference_step(env, pos, fin, actions)
         assert (list(new), rew, arrived) == (exp_pos, exp_rew, exp_arr)
+        # trial_info counts the steps at which some agent still going got the collision reward
+        collision_steps += any(not fin[i] and rew[i] == coll_r for i in range(n))
+        assert env.trial_info() == {"collisions": collision_steps}
         # no two agents share a cell, none swap
         assert len(set(new)) == n
         for i in range(n):
@@ -135,6 +140,7 @@ def test_random_play_keeps_the_rules(
     event(f"agents arrived: {sum(arrivals)} of {n}")
     assert env.reset() == lay.starts
     assert env.finished == [False] * n
+    assert env.trial_info() == {"collisions": 0}  # counted per trial
 
 
 @given(spec=hyp.layout_specs(max_height=4, max_width=4, obstacles=False), data=st.data())
@@ -229,6 +235,29 @@ def test_collision_cascade_hits_a_third_agent() -> None:
     pos, rewards, _ = env.step([E, W, W])
     assert pos == (0, 2, 3)
     assert rewards == [-2.0, -2.0, -2.0]
+
+
+def test_trial_info_counts_the_steps_with_a_collision_per_trial() -> None:
+    env = _env("01.\nba.")
+    env.reset()
+    assert env.trial_info() == {"collisions": 0}
+    env.step([E, W])  # swap: two agents, one step with a collision
+    assert env.trial_info() == {"collisions": 1}
+    env.step([STAY, STAY])  # no collision
+    env.step([E, STAY])  # the standing agent is hit: a collision
+    assert env.trial_info() == {"collisions": 2}
+    env.reset()
+    assert env.trial_info() == {"collisions": 0}
+    # a cascade of three agents is one step with a collision
+    env = _env("0.12\n....\n.ab.\nc...")
+    env.reset()
+    env.step([E, W, W])
+    assert env.trial_info() == {"collisions": 1}
+    # one agent alone never collides
+    env = _env("0.a")
+    env.reset()
+    env.step([E])
+    assert env.trial_info() == {"collisions": 0}
 
 
 def test_rotation_of_four_is_not_a_collision() -> None:

@@ -26,7 +26,10 @@ from asf.experiments.tidy import (
 pd: Any = pytest.importorskip("pandas")
 
 ROOT = Path(__file__).resolve().parents[2]
-V1_FILE = ROOT / "docs" / "results" / "results-b-asf.json"
+# A format-version-1 file (two runs of docs/results/results-b-asf.json as version 1 wrote it).
+V1_FILE = ROOT / "tests" / "data" / "results-v1-b-asf.json"
+V1_ROWS = 2 * 100
+DOCS_RESULTS = ROOT / "docs" / "results"
 METHODS = ("single", "asf", "asf-contract")
 N_RUNS = 3
 N_TRIALS = 60  # long enough for asf to expand in every run on world b
@@ -164,7 +167,7 @@ def test_version_1_file_loads_with_missing_values() -> None:
 
 
 def test_the_docs_results_folder_loads() -> None:
-    folder = V1_FILE.parent
+    folder = DOCS_RESULTS
     files = sorted(folder.glob("results-*.json"))
     df = load(folder)
     assert len(df) == sum(r.n_runs * r.params["n_trials"] for r in (read_results(p) for p in files))
@@ -180,12 +183,12 @@ def test_a_list_of_paths_and_results_in_the_given_order(
     asf = next(res for res in loaded if res.method == "asf")
     df = load([single, str(V1_FILE), asf])
     n = N_RUNS * N_TRIALS
-    assert len(df) == n + 25 * 100 + n
+    assert len(df) == n + V1_ROWS + n
     assert set(df["method"].iloc[:n]) == {"single"}
-    v1 = df.iloc[n : n + 25 * 100]
+    v1 = df.iloc[n : n + V1_ROWS]
     assert set(v1["method"]) == {"asf"} and v1["return"].isna().all()
-    assert set(df["method"].iloc[n + 25 * 100 :]) == {"asf"}
-    assert df["return"].iloc[n + 25 * 100 :].notna().all()
+    assert set(df["method"].iloc[n + V1_ROWS :]) == {"asf"}
+    assert df["return"].iloc[n + V1_ROWS :].notna().all()
 
 
 def test_agents_missing_in_a_file_are_na(tmp_path: Path) -> None:
@@ -369,7 +372,7 @@ def test_export_csv_of_version_1_and_mixed_files(compare_dir: Path, tmp_path: Pa
     back = pd.read_csv(csv)
     plain = ["method", "run", "seed", "trial", "steps", "return"]
     pd.testing.assert_frame_equal(back[plain], frame[plain])
-    assert back["return"].isna().sum() == frame["return"].isna().sum() == 25 * 100
+    assert back["return"].isna().sum() == frame["return"].isna().sum() == V1_ROWS
     pd.testing.assert_frame_equal(back.astype(dict(CSV_DTYPES)), frame)
     pd.testing.assert_frame_equal(load_csv(csv), frame)
 
