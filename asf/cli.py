@@ -33,6 +33,7 @@ from asf.experiments.methods import (
     Method,
     MethodParameter,
     available_methods,
+    class_path,
     get_method,
     method_parameter_names,
 )
@@ -769,7 +770,7 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
 
 def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: Any) -> int:
     from asf.experiments import plots
-    from asf.experiments.compare import compare_methods, result_file_name
+    from asf.experiments.compare import compare_methods
 
     try:
         plots.require_matplotlib()
@@ -807,7 +808,6 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
             )
     except RunsInterrupted as stop:
         written = sorted(out.glob("results-*.json")) if out.is_dir() else []
-        del result_file_name
         return _interrupted("asf compare", written, stop)
     except OSError as exc:
         raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
@@ -890,20 +890,15 @@ def methods_text(names: Sequence[str] = ()) -> str:
         lines.append(f"{m.name}  ({source})" if source else m.name)
         if m.description:
             lines.append(f"    {m.description}")
-        params = {mp.name: mp for mp in m.parameters()}
         resolved = m.resolve()
         for role, comp in m.components().items():
-            from asf.experiments.methods import class_path
-
             fixed = ", ".join(f"{k}={_shown(v)}" for k, v in comp.fixed.items())
             lines.append(
                 f"    {role:<11} {class_path(comp.cls)}" + (f"  [fixed: {fixed}]" if fixed else "")
             )
-            for name, p, _d in comp.exposed():
-                mp = params[name]
+            for name, p, _default in comp.exposed():
                 option = f"--{name.replace('_', '-')} {_shown(resolved[name])}"
-                lines.append(f"        {option:<26} {mp.help}")
-                del p
+                lines.append(f"        {option:<26} {p.help}")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 
