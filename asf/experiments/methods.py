@@ -29,7 +29,6 @@ Examples
 from __future__ import annotations
 
 import importlib
-import importlib.metadata
 import logging
 import os
 import re
@@ -478,6 +477,8 @@ def _load_entry_points() -> None:
         return
     _ENTRY_POINTS_LOADED = True
     log = logging.getLogger("asf")
+    import importlib.metadata  # here, not at import: it costs ~20 ms and is rarely needed
+
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _REGISTRY:
             log.warning(
