@@ -443,9 +443,15 @@ def run_one(spec: RunSpec, run: int, callbacks: Sequence[Callback] = ()) -> RunR
     )
 
 
-def _task(job: tuple[int, RunSpec, int]) -> tuple[int, RunRecord]:
-    i, spec, r = job
-    return i, run_one(spec, r)
+#: ``callbacks(spec, run) -> callbacks of that run`` (see :func:`run_many`).
+CallbackFactory = Callable[[RunSpec, int], Sequence[Callback]]
+
+
+def _task(
+    job: tuple[int, RunSpec, int, CallbackFactory | None],
+) -> tuple[int, RunRecord]:
+    i, spec, r, factory = job
+    return i, run_one(spec, r, factory(spec, r) if factory is not None else ())
 
 
 def _worker_init() -> None:
@@ -483,6 +489,7 @@ def run_many(
     workers: int = 1,
     on_done: Callable[[int, list[RunRecord]], None] | None = None,
     on_run: Callable[[int, RunRecord], None] | None = None,
+    callbacks: CallbackFactory | None = None,
 ) -> list[list[RunRecord]]:
     """Every run of every spec; ``workers > 1`` uses that many processes.
 
@@ -498,6 +505,12 @@ def run_many(
     on_run : callable, optional
         Called as ``on_run(i, record)`` after every finished run (progress), after ``on_done``
         when that run was the last of ``specs[i]``.
+    callbacks : callable, optional
+        ``callbacks(spec, run) -> sequence of Callback``: the callbacks of run ``run`` of
+        ``spec``, made where the run runs (in its worker process), e.g.
+        ``lambda spec, r: [CSVLogger(f"log-{spec.method_name}-{r}.csv")]``. With workers it is
+        sent to them, so it must pickle: a module-level function or an instance of a
+        module-level class. Callbacks observe only: the records do not change.
 
     Returns
     -------
@@ -511,7 +524,7 @@ def run_many(
         the runs that finished.
     """
     positive_int("workers")(None, None, workers)
-    jobs = [(i, spec, r) for i, spec in enumerate(specs) for r in range(spec.n_runs)]
+    jobs = [(i, spec, r, callbacks) for i, spec in enumerate(specs) for r in range(spec.n_runs)]
     got: list[dict[int, RunRecord]] = [{} for _ in specs]
 
     def collect(i: int, rec: RunRecord) -> None:

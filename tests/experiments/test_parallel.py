@@ -522,3 +522,30 @@ def test_results_describe_the_configuration() -> None:
     assert res.q_entries_initial == [180, 180]
     assert [r.run for r in res.runs] == [0, 1]
     assert not res.partial and res.n_runs_planned == 2
+
+
+class _LogTo:
+    """A picklable callback factory: one CSV log per run in ``folder``."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+
+    def __call__(self, spec: RunSpec, run: int) -> list[asf.experiments.Callback]:
+        return [asf.experiments.CSVLogger(self.folder / f"{spec.method_name}-{run}.csv")]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_run_many_gives_every_run_its_callbacks_and_the_same_records(
+    tmp_path: Path, workers: int
+) -> None:
+    specs = [RunSpec(world="b", method=m, n_runs=3, n_trials=6) for m in ("single", "asf")]
+    plain = run_many(specs, 1)
+    logged = run_many(specs, workers, callbacks=_LogTo(tmp_path))
+    assert logged == plain
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == sorted(f"{m}-{r}.csv" for m in ("single", "asf") for r in range(3))
+    for spec, records in zip(specs, plain, strict=True):
+        for rec in records:
+            lines = (tmp_path / f"{spec.method_name}-{rec.run}.csv").read_text().splitlines()
+            steps = [int(line.split(",")[2]) for line in lines[1:] if line.split(",")[1] == "1"]
+            assert steps == rec.steps_per_trial
