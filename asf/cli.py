@@ -136,9 +136,17 @@ def _flag(name: str) -> str:
 
 
 def _add_param_options(
-    parser: argparse.ArgumentParser, methods: Sequence[Method], title: str
+    parser: argparse.ArgumentParser,
+    methods: Sequence[Method],
+    title: str,
+    *,
+    lenient: bool = False,
 ) -> list[MethodParameter]:
-    """Options for the parameters of ``methods`` (their union, first declaration wins)."""
+    """Options for the parameters of ``methods`` (their union, first declaration wins).
+
+    ``lenient`` (the first pass over every registered method): values are read as text, so
+    that one method's type never rejects another method's value; the second pass checks them.
+    """
     group = parser.add_argument_group(title)
     seen: dict[str, MethodParameter] = {}
     for m in methods:
@@ -166,6 +174,8 @@ def _add_param_options(
         parse, choices = _parser_for(hint, mp.name)
         if mp.parameter.choices is not None:
             choices = list(mp.parameter.choices)
+        if lenient:
+            parse, choices = str, None
         group.add_argument(
             *flags,
             dest=f"p_{mp.name}",
@@ -360,7 +370,9 @@ def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
     return {**_RUN_DEFAULTS, **given}
 
 
-def _parser(command: str | None = None, methods: Sequence[Method] = ()) -> argparse.ArgumentParser:
+def _parser(
+    command: str | None = None, methods: Sequence[Method] = (), *, lenient: bool = False
+) -> argparse.ArgumentParser:
     p = _Parser(
         prog="asf",
         description="Multi-agent Q(λ) learning with adaptive state focus (Buşoniu, De Schutter "
@@ -460,12 +472,12 @@ def _parser(command: str | None = None, methods: Sequence[Method] = ()) -> argpa
     exp.add_argument("--csv", metavar="FILE", required=True, help="the CSV file to write")
 
     if command == "reproduce":
-        _add_param_options(rep, methods, "parameters of single, full and asf")
+        _add_param_options(rep, methods, "parameters of single, full and asf", lenient=lenient)
     elif command == "run" and methods:
         names = ", ".join(m.name for m in methods)
-        _add_param_options(run, methods, f"parameters of method {names}")
+        _add_param_options(run, methods, f"parameters of method {names}", lenient=lenient)
     elif command == "compare" and methods:
-        _add_param_options(cmp_, methods, "parameters of the methods compared")
+        _add_param_options(cmp_, methods, "parameters of the methods compared", lenient=lenient)
     return p
 
 
@@ -488,7 +500,7 @@ def _stage1(argv: Sequence[str]) -> tuple[str | None, list[Method], Any]:
     if command not in ("run", "compare", "reproduce"):
         return command, [], None
     every = [m for m, _src in available_methods().values()]
-    known, unknown = _parser(command, every).parse_known_args(
+    known, unknown = _parser(command, every, lenient=True).parse_known_args(
         [a for a in argv if a not in ("-h", "--help")]
     )
     if command == "reproduce":
