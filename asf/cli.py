@@ -824,10 +824,11 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
     except OSError as exc:
         raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
     write_text_atomic(out / "experiment.toml", experiment_toml(specs))
+    width = max(17, *(len(m) for m in done["results"]))
     for m, res in done["results"].items():
         st = config_stats(res)
         print(
-            f"  {m:<17} expanded {st.n_expanded}/{st.n_runs}, last {st.last_n} trials "
+            f"  {m:<{width}} expanded {st.n_expanded}/{st.n_runs}, last {st.last_n} trials "
             f"{st.last_mean:.2f} steps, total {st.total_mean:.0f}, greedy "
             f"{st.greedy_successes}/{st.n_runs}, Q entries per agent {st.q_after:.0f}"
         )
