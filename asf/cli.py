@@ -26,6 +26,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from asf._files import read_text_capped
 from asf._version import __version__
 from asf.envs import WORLDS, Layout
 from asf.experiments.experiment import ExperimentError, experiment_toml, load_experiment
@@ -82,14 +83,34 @@ def _one_line(text: object) -> str:
 # --- option types ----------------------------------------------------------------------------
 
 
-def _int_type(name: str, minimum: int | None = None) -> Callable[[str], int]:
+#: Largest integer any option takes (the machine's 64-bit range).
+MAX_INT = 2**63 - 1
+#: Largest --runs and --trials: every run and every trial is a record held in memory.
+MAX_RUNS = 1_000_000
+MAX_TRIALS = 1_000_000
+#: Largest --max-steps and --greedy-cap.
+MAX_STEPS = 1_000_000_000
+#: Default --budget: the most joint steps a command may plan, runs × (trials × max-steps +
+#: greedy-cap) summed over its configurations (at ~5 µs a step, about 14 hours on one core).
+BUDGET = 10_000_000_000
+
+
+def _int_type(
+    name: str, minimum: int | None = None, maximum: int = MAX_INT
+) -> Callable[[str], int]:
     def parse(text: str) -> int:
+        if len(text) > 40:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer up to {maximum:,}, got {text[:20]!r}..."
+            )
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
         if minimum is not None and value < minimum:
             raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
+        if value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum:,}, got {value:,}")
         return value
 
     parse.__name__ = name
@@ -228,13 +249,13 @@ def _reject_unused(
 def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument(
         "--runs",
-        type=_int_type("runs", 1),
+        type=_int_type("runs", 1, MAX_RUNS),
         default=None,
         help="independent runs per configuration (default: 25)",
     )
     p.add_argument(
         "--trials",
-        type=_int_type("trials", 1),
+        type=_int_type("trials", 1, MAX_TRIALS),
         default=None,
         help="learning trials per run (default: 100)",
     )
@@ -257,20 +278,28 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument(
         "--max-steps",
         dest="max_steps",
-        type=_int_type("max-steps", 1),
+        type=_int_type("max-steps", 1, MAX_STEPS),
         default=None,
         help="step cap of a learning trial (default: 1000)",
     )
     p.add_argument(
         "--greedy-cap",
         dest="greedy_cap",
-        type=_int_type("greedy-cap", 1),
+        type=_int_type("greedy-cap", 1, MAX_STEPS),
         default=None,
         help="step cap of the final greedy trial (ε = 0, learning off) after the last "
         "trial; it succeeds if every agent reaches its goal within it (default: 100)",
     )
     p.add_argument(
         "--storage", choices=STORAGES, default=None, help="Q-table backend (default: dense)"
+    )
+    p.add_argument(
+        "--budget",
+        type=_int_type("budget", 1),
+        default=BUDGET,
+        metavar="STEPS",
+        help="refuse a command that could take more joint steps than this, counted as runs × "
+        f"(trials × max-steps + greedy-cap) over its configurations (default: {BUDGET:,})",
     )
     p.add_argument(
         "-q",
@@ -539,15 +568,18 @@ def _formats(text: str) -> list[str]:
     return list(dict.fromkeys(fmts))
 
 
+#: Largest layout file read (a 1000 × 1000 grid is about 1 MB).
+MAX_LAYOUT_BYTES = 4 * 1024 * 1024
+
+
 def _read_layout(path: str) -> str:
+    """The text of a layout file: a regular file, at most MAX_LAYOUT_BYTES, UTF-8."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = read_text_capped(path, MAX_LAYOUT_BYTES, "layout file")
     except FileNotFoundError:
         raise UsageError(f"layout file {path!r} does not exist") from None
-    except IsADirectoryError:
-        raise UsageError(f"layout file {path!r} is a directory, not a file") from None
-    except UnicodeDecodeError:
-        raise UsageError(f"layout file {path!r} is not UTF-8 text") from None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"cannot read layout file {path!r}: {exc.strerror or exc}") from None
     try:
@@ -578,7 +610,35 @@ def _checked(build: Callable[[], Any], what: str) -> Any:
 
 
 def _workers(args: argparse.Namespace) -> int:
-    return int(args.workers) if args.workers is not None else available_cpus()
+    cpus = available_cpus()
+    if args.workers is None:
+        return cpus
+    if args.workers > cpus:
+        raise UsageError(
+            f"--workers {args.workers}: at most {cpus}, the CPUs available to this process "
+            "(more workers than CPUs only share them)"
+        )
+    return int(args.workers)
+
+
+def _check_budget(args: argparse.Namespace, specs: Sequence[RunSpec]) -> None:
+    """Refuse a plan larger than --budget joint steps, before anything runs."""
+    for s in specs:  # the same limits as the options, for values from an experiment file
+        for what, value, limit in (
+            ("runs", s.n_runs, MAX_RUNS),
+            ("trials", s.n_trials, MAX_TRIALS),
+            ("max_steps", s.max_steps, MAX_STEPS),
+            ("greedy_cap", s.greedy_cap, MAX_STEPS),
+        ):
+            if value > limit:
+                raise UsageError(f"{what} must be at most {limit:,}, got {value:,}")
+    steps = sum(s.n_runs * (s.n_trials * s.max_steps + s.greedy_cap) for s in specs)
+    if steps > args.budget:
+        raise UsageError(
+            f"this command could take up to {steps:,} joint steps (runs × (trials × max-steps "
+            f"+ greedy-cap)), more than --budget {args.budget:,}; lower --runs, --trials or "
+            "--max-steps, or raise --budget"
+        )
 
 
 def _cpu_seconds() -> float:
@@ -733,6 +793,7 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
         raise UsageError("give --method NAME (asf methods lists them) or an experiment file")
     names = [m for m, _p in experiment.methods] if experiment is not None else [args.method]
     specs, name = _specs(args, methods, experiment, names)
+    _check_budget(args, specs)
     _prepare_all(specs)
     label = specs[0].method_name if len(specs) == 1 else "methods"
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
@@ -797,6 +858,7 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
     specs, name = _specs(args, methods, experiment, names)
     if len({s.method_name for s in specs}) != len(specs):
         raise UsageError("each method can be compared once")
+    _check_budget(args, specs)
     _prepare_all(specs)
     out = Path(args.out if args.out is not None else f"results/compare-{name}")
     _check_out(out)
@@ -855,6 +917,7 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
         ],
         "invalid configuration",
     )
+    _check_budget(args, specs)
     _prepare_all(specs)
     out = Path(args.out if args.out is not None else "results/reproduce")
     _check_out(out)

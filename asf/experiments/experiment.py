@@ -45,6 +45,7 @@ from typing import Any
 
 import attrs
 
+from asf._files import read_text_capped
 from asf._toml import TomlError, dumps, load
 from asf._version import __version__
 from asf.experiments.methods import get_method
@@ -63,6 +64,8 @@ RUN_KEYS = {
     "record_signals": "record_signals",
 }
 ENV_KEYS = ("world", "layout", "grid", "factory")
+#: Largest layout file an experiment names.
+MAX_LAYOUT_BYTES = 4 * 1024 * 1024
 
 
 class ExperimentError(ValueError):
@@ -137,8 +140,8 @@ class Experiment:
         else:
             path = Path(base) / value
             try:
-                text = path.read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as exc:
+                text = read_text_capped(path, MAX_LAYOUT_BYTES, "layout file")
+            except (OSError, ValueError) as exc:
                 raise ExperimentError(f"env.layout: cannot read {str(path)!r}: {exc}") from None
             env = {"grid": text, "layout_file": value}
         methods_doc = _table(doc, "methods", "")

@@ -264,7 +264,9 @@ def grid_neighbours(
     for start in range(h * w):
         seen = {start}
         frontier = [start]
-        for _ in range(radius):
+        for _ in range(min(radius, h * w)):  # no path is longer than the grid has cells
+            if not frontier:
+                break
             nxt = []
             for cell in frontier:
                 for t in adjacent(cell):

@@ -1,0 +1,119 @@
+"""Limits of the command line, checked before anything runs (issue 8): one line, exit 2."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from asf import cli
+from asf.experiments.parallel import available_cpus
+
+
+def _refused(argv: list[str], capsys: pytest.CaptureFixture[str], *words: str) -> str:
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse's own errors exit from inside the parser
+        code = exc.code  # type: ignore[assignment]
+    assert code == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    for w in words:
+        assert w in lines[0], lines[0]
+    assert captured.out == ""  # nothing started
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "words"),
+    [
+        ("--runs", str(10**12), ("--runs", "at most 1,000,000")),
+        ("--trials", str(10**12), ("--trials", "at most 1,000,000")),
+        ("--max-steps", str(10**12), ("--max-steps", "at most 1,000,000,000")),
+        ("--greedy-cap", str(10**12), ("--greedy-cap", "at most")),
+        ("--w", str(2**70), ("--w", "at most 9,223,372,036,854,775,807")),
+        ("--seed", "9" * 5000, ("--seed", "expected an integer")),
+    ],
+)
+def test_integers_beyond_their_range(
+    option: str, value: str, words: tuple[str, ...], capsys: pytest.CaptureFixture[str]
+) -> None:
+    _refused(["run", "--world", "b", "--method", "asf", option, value], capsys, *words)
+
+
+def test_region_w_beyond_the_machine_range(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["run", "--world", "b", "--method", "region", "--region-w", str(2**63)]
+    _refused(argv, capsys, "--region-w", "at most")
+
+
+def test_a_plan_beyond_the_budget(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["run", "--world", "b", "--method", "asf", "--runs", "1000000", "--trials", "1000"]
+    line = _refused(argv, capsys, "--budget", "1,000,100,000,000")
+    assert "lower --runs, --trials or --max-steps" in line
+    # the budget is the user's to raise (checked, not run: --budget 1 refuses the smallest job)
+    _refused(["run", "--world", "b", "--method", "asf", "--budget", "1"], capsys, "--budget 1")
+
+
+def test_the_budget_counts_every_configuration(capsys: pytest.CaptureFixture[str]) -> None:
+    # 9 configurations × 25 runs × (100 × 1000 + 100) = 22,522,500 joint steps
+    line = _refused(["reproduce", "--budget", "22522499"], capsys, "22,522,500")
+    assert "more than --budget 22,522,499" in line
+
+
+def test_more_workers_than_cpus(capsys: pytest.CaptureFixture[str]) -> None:
+    cpus = available_cpus()
+    argv = ["run", "--world", "b", "--method", "asf", "--workers", str(cpus + 1)]
+    _refused(argv, capsys, f"--workers {cpus + 1}", f"at most {cpus}")
+
+
+@pytest.mark.parametrize("kind", ["device", "fifo", "folder", "too large", "not utf-8"])
+def test_layout_files_that_are_not_small_text_files(
+    kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    if kind == "device":
+        path = "/dev/zero"
+        words: tuple[str, ...] = ("not a regular file",)
+    elif kind == "fifo":
+        path = str(tmp_path / "pipe")
+        os.mkfifo(path)  # reading it would block for ever: it is refused before it is opened
+        words = ("not a regular file",)
+    elif kind == "folder":
+        path, words = str(tmp_path), ("is a directory",)
+    elif kind == "too large":
+        big = tmp_path / "big.txt"
+        big.write_text("\n".join(["." * 3000] * 3000))  # a 3000 × 3000 grid
+        path, words = str(big), ("9,002,999 bytes", "more than allowed (4,194,304)")
+    else:
+        bad = tmp_path / "bad.txt"
+        bad.write_bytes(b"0.a\n1.\xff")
+        path, words = str(bad), ("not UTF-8",)
+    _refused(["run", "--layout", path, "--method", "asf"], capsys, *words)
+
+
+def test_a_layout_file_with_a_byte_order_mark_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bom.txt"
+    path.write_bytes(b"\xef\xbb\xbf0.a\n1.b\n")
+    out = tmp_path / "out"
+    argv = ["run", "--layout", str(path), "--method", "single", "--runs", "1", "--trials", "2"]
+    assert cli.main([*argv, "--workers", "1", "--out", str(out), "-q"]) == 0
+    assert "\ufeff" not in (out / "results.json").read_text(encoding="utf-8")
+
+
+def test_an_experiment_file_beyond_the_limits(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    exp = tmp_path / "exp.toml"
+    exp.write_text('trials = 2000000\n[env]\nworld = "b"\n[methods.single]\n')
+    _refused(["run", str(exp)], capsys, "trials must be at most 1,000,000")
+    exp.write_text('runs = 900000\n[env]\nworld = "b"\n[methods.single]\n')
+    _refused(["run", str(exp)], capsys, "--budget")
+
+
+def test_a_huge_radius_ends_at_once(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    argv = ["run", "--world", "b", "--method", "region", "--radius", str(10**9), "--runs", "1"]
+    assert cli.main([*argv, "--trials", "2", "--workers", "1", "--out", str(out), "-q"]) == 0
