@@ -18,6 +18,7 @@ import json
 import logging
 import os
 import shlex
+import signal
 import sys
 import time
 import types
@@ -57,6 +58,8 @@ __all__ = ["UsageError", "main"]
 EXIT_USAGE = 2
 #: Exit status after Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
+#: Exit status after SIGTERM (128 + SIGTERM).
+EXIT_TERMINATED = 143
 
 
 class UsageError(Exception):
@@ -746,7 +749,7 @@ def _interrupted(prog: str, written: Sequence[Path], stop: RunsInterrupted) -> i
         'configurations not finished are marked "partial": true',
         file=sys.stderr,
     )
-    return EXIT_INTERRUPTED
+    return EXIT_TERMINATED if getattr(stop, "signal", None) == signal.SIGTERM else EXIT_INTERRUPTED
 
 
 def _report(res: Any, greedy_cap: int) -> list[str]:
@@ -1007,12 +1010,32 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an exception so that every clean-up runs as for Ctrl-C."""
+
+
+def _on_sigterm(_signum: int, _frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``asf`` console script; returns the exit status.
 
     Bad input prints one line on stderr and returns 2 (argparse's own errors exit with 2);
-    Ctrl-C returns 130 after writing the runs that finished.
+    Ctrl-C returns 130 and SIGTERM 143, after writing the runs that finished.
     """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         command, methods, experiment = _stage1(argv)
@@ -1049,9 +1072,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"{prog}: interrupted before any run finished; no output written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(exc, _Terminated) else EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover
