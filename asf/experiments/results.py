@@ -28,10 +28,13 @@ True
 
 from __future__ import annotations
 
+import codecs
 import json
 import math
 import os
+import reprlib
 import secrets
+import stat
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,6 +42,7 @@ from typing import Any
 import attrs
 
 from asf._version import __version__
+from asf.envs.gridworld import Layout
 
 __all__ = [
     "FORMAT",
@@ -60,6 +64,11 @@ FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 #: Columns of a recorded detector signal (``runs[].signals[agent]``), in order.
 SIGNAL_COLUMNS = ("agent_step", "trial", "segment", "index", "mean", "diff", "fired")
+
+
+#: Largest results file :func:`read_results` reads, in bytes (512 MiB; asf's own files of 25
+#: runs × 100 trials are well under 2 MB, or tens of MB with recorded signals).
+MAX_BYTES = 512 * 2**20
 
 
 class ResultsFormatError(ValueError):
@@ -232,8 +241,17 @@ class Results:
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> Results:
-        """Build from a decoded document, after :func:`validate_results`."""
+        """Build from a decoded document, after :func:`validate_results`.
+
+        Raises
+        ------
+        ResultsFormatError
+            If ``doc`` does not follow the format (nothing else, whatever ``doc`` is).
+
+        Fields of format version 2 in a version 1 document are ignored (version 1 has none).
+        """
         validate_results(doc)
+        v2 = doc["format_version"] >= 2
         runs = [
             RunRecord(
                 run=r["run"],
@@ -243,14 +261,14 @@ class Results:
                 q_entries=list(r["q_entries"]),
                 greedy_steps=r["greedy_steps"],
                 signals=None if r.get("signals") is None else [dict(s) for s in r["signals"]],
-                returns_per_trial=_copy_rows(r.get("returns_per_trial")),
-                reached_per_trial=_copy_rows(r.get("reached_per_trial")),
+                returns_per_trial=_copy_rows(r["returns_per_trial"]) if v2 else None,
+                reached_per_trial=_copy_rows(r["reached_per_trial"]) if v2 else None,
                 collisions_per_trial=(
                     None
-                    if r.get("collisions_per_trial") is None
+                    if not v2 or r["collisions_per_trial"] is None
                     else list(r["collisions_per_trial"])
                 ),
-                greedy=None if r.get("greedy") is None else dict(r["greedy"]),
+                greedy=None if not v2 or r["greedy"] is None else dict(r["greedy"]),
             )
             for r in doc["runs"]
         ]
@@ -267,9 +285,9 @@ class Results:
             q_entries_initial=list(doc["q_entries_initial"]),
             runs=runs,
             asf_version=doc["asf_version"],
-            config=dict(doc.get("config") or {}),
-            partial=bool(doc.get("partial", False)),
-            n_runs_planned=doc.get("n_runs_planned"),
+            config=dict(doc["config"]) if v2 else {},
+            partial=doc["partial"] if v2 else False,
+            n_runs_planned=doc["n_runs_planned"] if v2 else None,
         )
 
 
@@ -279,20 +297,45 @@ def _copy_rows(rows: Any) -> Any:
 
 # --- validation ------------------------------------------------------------------------------
 
+#: Integers in a results file fit in 64 bits (numpy's ``int64``), so every reader can use them.
+_INT_MIN = -(2**63)
+_INT_MAX = 2**63 - 1
+#: Objects and lists nest at most this deep in a results file (asf writes about 7 levels).
+MAX_DEPTH = 64
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel = 3
+_REPR.maxlist = _REPR.maxtuple = 8
+_REPR.maxdict = 4
+_REPR.maxstring = 50
+_REPR.maxlong = 40
+_REPR.maxother = 50
+
+
+def _show(got: Any) -> str:
+    """A short ``repr`` for a message; safe for deep, huge or cyclic values."""
+    try:
+        shown = _REPR.repr(got)
+    except Exception:  # e.g. an int beyond str()'s digit limit, a repr that fails
+        shown = f"<{type(got).__name__}>"
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    return shown
+
 
 def _is_int(x: Any) -> bool:
     return isinstance(x, int) and not isinstance(x, bool)
 
 
 def _is_num(x: Any) -> bool:
-    return (isinstance(x, (int, float)) and not isinstance(x, bool)) and math.isfinite(x)
+    """A finite float, or an integer a float can hold (never a bool)."""
+    if isinstance(x, float):
+        return math.isfinite(x)
+    return isinstance(x, int) and not isinstance(x, bool) and _INT_MIN <= x <= _INT_MAX
 
 
 def _fail(where: str, what: str, got: Any) -> ResultsFormatError:
-    shown = repr(got)
-    if len(shown) > 60:
-        shown = shown[:57] + "..."
-    return ResultsFormatError(f"{where}: expected {what}, got {shown}")
+    return ResultsFormatError(f"{where}: expected {what}, got {_show(got)}")
 
 
 def _need(doc: Mapping[str, Any], key: str, where: str) -> Any:
@@ -301,12 +344,27 @@ def _need(doc: Mapping[str, Any], key: str, where: str) -> Any:
     return doc[key]
 
 
-def _int(x: Any, where: str, minimum: int | None = None) -> int:
+def _int(x: Any, where: str, minimum: int | None = None, maximum: int = _INT_MAX) -> int:
     if not _is_int(x):
         raise _fail(where, "an integer", x)
     if minimum is not None and x < minimum:
         raise _fail(where, f"an integer >= {minimum}", x)
+    if x > maximum or x < _INT_MIN:
+        limit = "2**63 - 1" if maximum == _INT_MAX else str(maximum)
+        raise _fail(where, f"an integer in {_INT_MIN if minimum is None else minimum}..{limit}", x)
     return int(x)
+
+
+def _check_text(s: str, where: str) -> None:
+    """``s`` can be written as UTF-8 (a JSON ``\\ud800`` escape gives a lone surrogate)."""
+    if not s.isascii():
+        try:
+            s.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            bad = f"\\u{ord(s[exc.start]):04x}"
+            raise ResultsFormatError(
+                f"{where}: a string with a lone surrogate ({bad}) is not text"
+            ) from None
 
 
 def _str(x: Any, where: str, optional: bool = False) -> str | None:
@@ -314,6 +372,7 @@ def _str(x: Any, where: str, optional: bool = False) -> str | None:
         return None
     if not isinstance(x, str):
         raise _fail(where, "a string" + (" or null" if optional else ""), x)
+    _check_text(x, where)
     return x
 
 
@@ -331,12 +390,45 @@ def _dict(x: Any, where: str) -> Mapping[str, Any]:
 
 def _ints(x: Any, where: str, minimum: int | None = None) -> list[int]:
     xs = _list(x, where)
+    # Fast path (a run has hundreds of these); the loop below names the first bad entry.
+    lo = _INT_MIN if minimum is None else minimum
+    if all(type(v) is int for v in xs) and (not xs or (min(xs) >= lo and max(xs) <= _INT_MAX)):
+        return xs
     for i, v in enumerate(xs):
         _int(v, f"{where}[{i}]", minimum)
     return xs
 
 
+def _plain(x: Any, where: str, depth: int) -> None:
+    """``x`` is JSON data a reader can use: objects with string keys, lists, text, finite
+    numbers (integers within 64 bits), booleans and null, nested at most :data:`MAX_DEPTH`
+    levels (``depth`` is the level of ``x``)."""
+    if x is None or isinstance(x, bool):
+        return
+    if isinstance(x, str):
+        _check_text(x, where)
+    elif isinstance(x, (int, float)):
+        if not _is_num(x):
+            what = "a finite number" if isinstance(x, float) else "an integer within ±2**63"
+            raise _fail(where, what, x)
+    elif isinstance(x, (Mapping, list, tuple)):
+        if depth >= MAX_DEPTH:
+            raise ResultsFormatError(f"{where}: nested more than {MAX_DEPTH} levels deep")
+        if isinstance(x, Mapping):
+            for k, v in x.items():
+                if not isinstance(k, str):
+                    raise _fail(f"{where}: a key", "a string", k)
+                _check_text(k, f"{where}: a key")
+                _plain(v, f"{where}.{k}", depth + 1)
+        else:
+            for i, v in enumerate(x):
+                _plain(v, f"{where}[{i}]", depth + 1)
+    else:
+        raise _fail(where, "JSON data (object, list, string, number, boolean or null)", x)
+
+
 _EXPANSION_INTS = ("agent", "trial", "step", "agent_step", "n_keys_before", "n_keys_after")
+_EXPANSION_MINIMUM = {"n_keys_before": 1, "n_keys_after": 1}
 
 
 def _validate_signal(sig: Any, where: str, n_trials: int) -> None:
@@ -358,21 +450,50 @@ def _validate_signal(sig: Any, where: str, n_trials: int) -> None:
     for i, t in enumerate(cols["trial"]):
         if not 1 <= t <= n_trials:
             raise _fail(f"{where}.trial[{i}]", f"a trial in 1..{n_trials}", t)
+    for key, value in cols.items():  # anything else travels into the Results as it is
+        if key not in SIGNAL_COLUMNS:
+            _plain(value, f"{where}.{key}", 5)
+
+
+def _validate_layout(layout: str, env: Mapping[str, Any], n_agents: int) -> None:
+    try:
+        lay = Layout.parse(layout)
+    except (ValueError, TypeError) as exc:
+        raise ResultsFormatError(
+            f"layout: not a layout asf.envs.Layout.parse reads: {exc}"
+        ) from None
+    if lay.n_agents != n_agents:
+        raise ResultsFormatError(
+            f"layout: has {lay.n_agents} agents, but env.n_agents is {n_agents}"
+        )
+    for key in ("height", "width"):
+        if key in env and env[key] != getattr(lay, key):
+            raise _fail(f"env.{key}", f"{getattr(lay, key)} (the layout's {key})", env[key])
 
 
 def validate_results(doc: Any) -> None:
-    """Check a decoded results document against the format.
+    """Check a decoded results document against the format: its shape and its meaning.
+
+    Beyond the types of the fields, the document must make sense: every number finite
+    (``params``, ``env`` and ``config`` included) and every integer within 64 bits; seeds in
+    ``0..2**63 - 1``; ``layout``, when set, a layout :meth:`asf.envs.Layout.parse` reads, with
+    ``env.n_agents`` agents (and ``env.height`` × ``env.width`` cells where given); at least one
+    run unless the file is ``partial``; per run, ``params.n_trials`` entries in every per-trial
+    list and ``env.n_agents`` in every per-agent one; expansions with an agent and a trial in
+    range and at least one key before and after; strings that are text (no lone surrogates);
+    nesting at most :data:`MAX_DEPTH` levels deep.
 
     Parameters
     ----------
     doc : Any
-        What ``json.load`` returned.
+        What ``json.load`` returned (or plain data built in Python).
 
     Raises
     ------
     ResultsFormatError
         Naming the first field that is missing, of the wrong type, or inconsistent with the
-        others (e.g. ``runs[2].steps_per_trial`` not of length ``params.n_trials``).
+        others (e.g. ``runs[2].steps_per_trial`` not of length ``params.n_trials``). Nothing
+        else, whatever ``doc`` is.
     """
     doc = _dict(doc, "results")
     if _need(doc, "format", "results") != FORMAT:
@@ -383,7 +504,7 @@ def validate_results(doc: Any) -> None:
         raise _fail("format_version", f"{allowed} (the versions this asf reads)", version)
     _str(_need(doc, "asf_version", "results"), "asf_version")
     world = _str(_need(doc, "world", "results"), "world", optional=True)
-    _str(_need(doc, "layout", "results"), "layout", optional=version >= 2)
+    layout = _str(_need(doc, "layout", "results"), "layout", optional=version >= 2)
     layout_file = _str(_need(doc, "layout_file", "results"), "layout_file", optional=True)
     if world is not None and layout_file is not None:
         raise ResultsFormatError("results: 'world' and 'layout_file' cannot both be set")
@@ -391,13 +512,17 @@ def validate_results(doc: Any) -> None:
     _str(_need(doc, "method_description", "results"), "method_description")
     params = _dict(_need(doc, "params", "results"), "params")
     n_trials = _int(_need(params, "n_trials", "params"), "params.n_trials", 1)
+    _plain(params, "params", 1)
     _int(_need(doc, "seed", "results"), "seed", 0)
     _str(_need(doc, "seed_derivation", "results"), "seed_derivation")
     env = _dict(_need(doc, "env", "results"), "env")
     n_agents = _int(_need(env, "n_agents", "env"), "env.n_agents", 1)
+    _plain(env, "env", 1)
     initial = _ints(_need(doc, "q_entries_initial", "results"), "q_entries_initial", 0)
     if len(initial) != n_agents:
         raise _fail("q_entries_initial", f"{n_agents} entries (env.n_agents)", initial)
+    if layout is not None:
+        _validate_layout(layout, env, n_agents)
     runs = _list(_need(doc, "runs", "results"), "runs")
     n_runs = _int(_need(doc, "n_runs", "results"), "n_runs", 0)
     if n_runs != len(runs):
@@ -411,7 +536,9 @@ def validate_results(doc: Any) -> None:
         planned = _int(_need(doc, "n_runs_planned", "results"), "n_runs_planned", 0)
         if planned < n_runs or (planned != n_runs and not partial):
             raise _fail("n_runs_planned", f"n_runs ({n_runs}) unless partial", planned)
-        _dict(_need(doc, "config", "results"), "config")
+        _plain(_dict(_need(doc, "config", "results"), "config"), "config", 1)
+    if not runs and not partial:
+        raise _fail("runs", "at least one run (only a partial file may have none)", runs)
     previous = -1
     for i, run in enumerate(runs):
         where = f"runs[{i}]"
@@ -439,13 +566,14 @@ def validate_results(doc: Any) -> None:
             ew = f"{where}.expansions[{j}]"
             e = _dict(e, ew)
             for key in _EXPANSION_INTS:
-                _int(_need(e, key, ew), f"{ew}.{key}", 0)
+                _int(_need(e, key, ew), f"{ew}.{key}", _EXPANSION_MINIMUM.get(key, 0))
             if not 0 <= e["agent"] < n_agents:
                 raise _fail(f"{ew}.agent", f"an agent in 0..{n_agents - 1}", e["agent"])
             if not 1 <= e["trial"] <= n_trials:
                 raise _fail(f"{ew}.trial", f"a trial in 1..{n_trials}", e["trial"])
             _dict(_need(e, "added", ew), f"{ew}.added")
             _str(_need(e, "reason", ew), f"{ew}.reason")
+            _plain(e, ew, 4)
         if version >= 2:
             _validate_v2_run(run, where, n_trials, n_agents)
         signals = run.get("signals")
@@ -457,14 +585,31 @@ def validate_results(doc: Any) -> None:
                 _validate_signal(sig, f"{where}.signals[{a}]", n_trials)
 
 
+def _is_bool(v: Any) -> bool:
+    return isinstance(v, bool)
+
+
+def _rows_fine(rows: list[Any], n_agents: int, numbers: bool) -> bool:
+    """Fast check of a ``[trial][agent]`` table (the slow loop names what is wrong)."""
+    if not all(type(row) is list and len(row) == n_agents for row in rows):
+        return False
+    if numbers:
+        values = [v for row in rows for v in row]
+        # sum() of finite floats is finite unless it overflows (then the slow loop decides)
+        return all(type(v) is float for v in values) and math.isfinite(sum(values))
+    return all(type(v) is bool for row in rows for v in row)
+
+
 def _validate_v2_run(run: Mapping[str, Any], where: str, n_trials: int, n_agents: int) -> None:
     for key, check, what in (
         ("returns_per_trial", _is_num, "a finite number"),
-        ("reached_per_trial", lambda v: isinstance(v, bool), "true or false"),
+        ("reached_per_trial", _is_bool, "true or false"),
     ):
         rows = _list(_need(run, key, where), f"{where}.{key}")
         if len(rows) != n_trials:
             raise _fail(f"{where}.{key}", f"{n_trials} entries (params.n_trials)", rows)
+        if _rows_fine(rows, n_agents, numbers=check is _is_num):
+            continue
         for t, row in enumerate(rows):
             row = _list(row, f"{where}.{key}[{t}]")
             if len(row) != n_agents:
@@ -505,6 +650,7 @@ def _validate_v2_run(run: Mapping[str, Any], where: str, n_trials: int, n_agents
                 f"{expected} (greedy.steps if success)",
                 run["greedy_steps"],
             )
+        _plain(greedy, gw, 3)
 
 
 # --- writing and reading ---------------------------------------------------------------------
@@ -565,29 +711,120 @@ def write_results(path: str | os.PathLike[str], results: Results) -> Path:
     ------
     ResultsFormatError
         If the results do not follow the format (nothing is written then).
+    OSError
+        If the file cannot be written.
     """
     doc = results.to_dict()
     validate_results(doc)
     return write_text_atomic(path, dumps(doc))
 
 
+_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _check_regular(path: str | os.PathLike[str], mode: int) -> None:
+    if not stat.S_ISREG(mode):
+        kind = next((name for test, name in _KINDS if test(mode)), "not a regular file")
+        raise ResultsFormatError(f"{path}: is {kind}, not a results file (a regular file)")
+
+
+def _too_big(path: str | os.PathLike[str], size: str) -> ResultsFormatError:
+    return ResultsFormatError(
+        f"{path}: {size} bytes, more than a results file may have "
+        f"(asf.experiments.results.MAX_BYTES = {MAX_BYTES})"
+    )
+
+
+def _read_bytes(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_BYTES`, read without blocking on a
+    FIFO or reading a device without end."""
+    _check_regular(path, os.stat(path).st_mode)  # before opening: a FIFO's open would block
+    flags = os.O_RDONLY
+    for name in ("O_NONBLOCK", "O_NOCTTY", "O_CLOEXEC", "O_BINARY"):
+        flags |= getattr(os, name, 0)
+    fd = os.open(path, flags)
+    with open(fd, "rb") as f:
+        info = os.fstat(f.fileno())  # what was opened, should the path have changed since
+        _check_regular(path, info.st_mode)
+        if info.st_size > MAX_BYTES:
+            raise _too_big(path, str(info.st_size))
+        data = f.read(MAX_BYTES + 1)
+    if len(data) > MAX_BYTES:
+        raise _too_big(path, f"over {MAX_BYTES}")
+    return data
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ResultsFormatError(f"{name} is not JSON (strict JSON has no NaN or Infinity)")
+
+
+def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    obj = dict(pairs)
+    if len(obj) != len(pairs):
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise ResultsFormatError(f"the key {key!r} appears twice in one object")
+            seen.add(key)
+    return obj
+
+
+def loads_strict(text: str) -> Any:
+    """Decode JSON text as a results file is read: strict JSON, no key twice in an object.
+
+    Raises
+    ------
+    ResultsFormatError
+        If ``text`` is not JSON (the message says where), has ``NaN``, ``Infinity`` or a key
+        twice in one object, an integer beyond Python's digit limit, or nests too deeply for
+        the parser.
+    """
+    try:
+        return json.loads(
+            text, parse_constant=_refuse_constant, object_pairs_hook=_refuse_duplicates
+        )
+    except ResultsFormatError:
+        raise
+    except RecursionError:
+        raise ResultsFormatError("not JSON this reader can parse: nested too deeply") from None
+    except ValueError as exc:  # a JSONDecodeError, or an integer of too many digits
+        raise ResultsFormatError(f"not JSON: {exc}") from None
+
+
 def read_results(path: str | os.PathLike[str]) -> Results:
     """Read and validate a results file.
+
+    The file must be a regular file of at most :data:`MAX_BYTES` bytes, in UTF-8 (a leading
+    byte order mark is allowed and ignored), strict JSON (no ``NaN`` or ``Infinity``, no key
+    twice in one object), following the format in shape and meaning (:func:`validate_results`).
 
     Raises
     ------
     OSError
-        If the file cannot be read.
+        If the file cannot be read: it does not exist (``FileNotFoundError``), may not be read
+        (``PermissionError``), or the system fails to read it.
     ResultsFormatError
-        If it is not JSON or does not follow the format (the message names the file and field).
+        For anything else, the message starting with the path: not a regular file (a directory,
+        a FIFO, a device), larger than :data:`MAX_BYTES`, not UTF-8, not strict JSON, or not
+        following the format (the message names the field). No other exception.
     """
-    text = Path(path).read_text(encoding="utf-8")
+    data = _read_bytes(path)
+    start = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ResultsFormatError(f"{path}: not JSON: {exc}") from None
+        text = data[start:].decode("utf-8") if start else data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        at = start + exc.start
+        raise ResultsFormatError(
+            f"{path}: not UTF-8 text: byte {data[at]:#04x} at offset {at} ({exc.reason})"
+        ) from None
     try:
-        return Results.from_dict(doc)
+        return Results.from_dict(loads_strict(text))
     except ResultsFormatError as exc:
         raise ResultsFormatError(f"{path}: {exc}") from None
 

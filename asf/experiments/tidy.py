@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import errno
 import importlib
-import json
 import math
 import os
 import statistics
@@ -64,7 +63,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
 
-from asf.experiments.results import FORMAT, Results, ResultsFormatError, RunRecord
+from asf.experiments.results import FORMAT, Results, ResultsFormatError, RunRecord, read_results
 from asf.experiments.results import write_text_atomic as _write_text_atomic
 
 if TYPE_CHECKING:
@@ -135,23 +134,30 @@ def _pandas() -> Any:
 
 
 def _read(path: Path, *, skip_other: bool) -> Results | None:
-    """The results in ``path``; ``None`` for a file that is not asf results if ``skip_other``."""
+    """The results in ``path``; ``None`` for a file that is not asf results if ``skip_other``.
+
+    Read with :func:`~asf.experiments.read_results`, so with its checks and its errors.
+    """
     try:
-        doc = json.loads(path.read_bytes())
-    except ValueError as exc:  # not JSON, or not text
-        if skip_other:
-            return None
-        raise ResultsFormatError(f"{path}: not JSON, so not an asf results file: {exc}") from None
-    if not (isinstance(doc, dict) and doc.get("format") == FORMAT):
+        return read_results(path)
+    except ResultsFormatError as exc:
+        if _claims_to_be_results(path):
+            raise
         if skip_other:
             return None
         raise ResultsFormatError(
-            f'{path}: not an asf results file (it has no "format": "{FORMAT}")'
-        )
+            f'{path}: not an asf results file (it has no "format": "{FORMAT}"): {exc}'
+        ) from None
+
+
+def _claims_to_be_results(path: Path) -> bool:
+    """Whether the start of ``path`` says it is an asf results file."""
     try:
-        return Results.from_dict(doc)
-    except ResultsFormatError as exc:
-        raise ResultsFormatError(f"{path}: {exc}") from None
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return f'"format": "{FORMAT}"'.encode() in head
 
 
 def _collect(source: Source | Iterable[Source]) -> list[Results]:

@@ -29,7 +29,11 @@ GRID = "asf.envs.gridworld:GridWorld"
 def _results(runs: list[RunRecord], n_trials: int, n_agents: int = 2, **kw: Any) -> Results:
     return Results(
         world="b",
-        layout="0...b\n.....\n##.##\n.....\n1...a",
+        layout=(
+            "0...b\n.....\n##.##\n.....\n1...a"
+            if n_agents == 2
+            else "\n".join(f"{i}...{'abc'[i]}" for i in range(n_agents))
+        ),
         layout_file=None,
         method="asf",
         method_description="ASF-Q",
@@ -54,7 +58,7 @@ def results_docs(draw: st.DrawFn) -> Results:
     n_trials = draw(st.integers(1, 6))
     n_agents = draw(st.integers(1, 3))
     runs = []
-    for r in range(draw(st.integers(0, 3))):
+    for r in range(draw(st.integers(1, 3))):  # a complete file has at least one run
         expansions = [
             {
                 "agent": draw(st.integers(0, n_agents - 1)),
