@@ -13,17 +13,17 @@ marked partial, and the exit status is 130. See ``docs/cli.md``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import logging
-import os
 import shlex
 import signal
 import sys
 import time
 import types
 import typing
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -39,6 +39,7 @@ from asf.experiments.methods import (
     get_method,
     method_parameter_names,
 )
+from asf.experiments.output import Output, OutputError, OutputLockedError, check_out
 from asf.experiments.parallel import (
     STORAGES,
     RunsInterrupted,
@@ -295,6 +296,12 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
     )
     p.add_argument(
         "--storage", choices=STORAGES, default=None, help="Q-table backend (default: dense)"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an --out folder that holds results already (without it, such a folder is "
+        "refused before anything runs; the new folder replaces the old one whole)",
     )
     p.add_argument(
         "--budget",
@@ -592,17 +599,28 @@ def _read_layout(path: str) -> str:
     return text
 
 
-def _check_out(out: Path) -> None:
-    """Fail early if ``out`` cannot become an output folder."""
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {str(out)!r} exists and is not a folder")
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise UsageError(f"--out {str(out)!r}: {str(probe)!r} is not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {str(out)!r}: no permission to write in {str(probe)!r}")
+def _check_out(out: Path, force: bool = False) -> None:
+    """Fail early if ``out`` cannot become an output folder (:func:`check_out`)."""
+    try:
+        check_out(out, force=force)
+    except (OutputError, OutputLockedError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+@contextlib.contextmanager
+def _output(out: Path, args: argparse.Namespace) -> Iterator[Output]:
+    """:class:`Output` for ``out``, its refusals as usage errors."""
+    try:
+        o = Output(out, force=args.force).__enter__()
+    except (OutputError, OutputLockedError) as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        yield o
+    except BaseException as exc:
+        o.__exit__(type(exc), exc, exc.__traceback__)  # cleans up; never swallows
+        raise
+    else:
+        o.__exit__(None, None, None)
 
 
 def _checked(build: Callable[[], Any], what: str) -> Any:
@@ -801,7 +819,7 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
     label = specs[0].method_name if len(specs) == 1 else "methods"
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
     out = Path(args.out if args.out is not None else f"results/{name}-{safe}")
-    _check_out(out)
+    _check_out(out, args.force)
     workers = _workers(args)
     one = len(specs) == 1
 
@@ -817,21 +835,27 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
     )
     start = time.perf_counter()
     progress = _progress(args, specs, "asf run")
-    try:
-        with progress:
-            records = _run_many(specs, workers, on_run=lambda _i, _r: progress.update())
-    except RunsInterrupted as stop:
-        written = _write_interrupted(out, specs, stop, file_name)
-        if written:  # what repeats the whole configuration, the unfinished runs included
-            written.append(write_text_atomic(out / "experiment.toml", experiment_toml(specs)))
-        return _interrupted("asf run", written, stop)
-    results = [make_results(s, r) for s, r in zip(specs, records, strict=True)]
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        paths = [write_results(out / file_name(s), r) for s, r in zip(specs, results, strict=True)]
-        paths.append(write_text_atomic(out / "experiment.toml", experiment_toml(specs)))
-    except OSError as exc:
-        raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
+    with _output(out, args) as o:
+        try:
+            with progress:
+                records = _run_many(specs, workers, on_run=lambda _i, _r: progress.update())
+        except RunsInterrupted as stop:
+            written = _write_interrupted(o.tmp, specs, stop, file_name)
+            if written:  # what repeats the whole configuration, the unfinished runs included
+                written.append(write_text_atomic(o.tmp / "experiment.toml", experiment_toml(specs)))
+                final = o.commit()
+                written = [final / f.name for f in written]
+            return _interrupted("asf run", written, stop)
+        results = [make_results(s, r) for s, r in zip(specs, records, strict=True)]
+        try:
+            files = [
+                write_results(o.tmp / file_name(s), r) for s, r in zip(specs, results, strict=True)
+            ]
+            files.append(write_text_atomic(o.tmp / "experiment.toml", experiment_toml(specs)))
+            final = o.commit()
+        except OSError as exc:
+            raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
+        paths = [final / f.name for f in files]
     elapsed = time.perf_counter() - start
     if results[0].layout:
         print(results[0].layout)
@@ -864,7 +888,7 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
     _check_budget(args, specs)
     _prepare_all(specs)
     out = Path(args.out if args.out is not None else f"results/compare-{name}")
-    _check_out(out)
+    _check_out(out, args.force)
     workers = _workers(args)
     first = specs[0]
     print(
@@ -882,13 +906,16 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
                 workers=workers,
                 on_run=lambda _i, _r: progress.update(),
                 formats=formats,
+                force=args.force,
+                extra_files={"experiment.toml": experiment_toml(specs)},
             )
     except RunsInterrupted as stop:
         written = sorted(out.glob("results-*.json")) if out.is_dir() else []
         return _interrupted("asf compare", written, stop)
+    except (OutputError, OutputLockedError) as exc:
+        raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
-    write_text_atomic(out / "experiment.toml", experiment_toml(specs))
     width = max(17, *(len(m) for m in done["results"]))
     for m, res in done["results"].items():
         st = config_stats(res)
@@ -897,7 +924,7 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
             f"{st.last_mean:.2f} steps, total {st.total_mean:.0f}, greedy "
             f"{st.greedy_successes}/{st.n_runs}, Q entries per agent {st.q_after:.0f}"
         )
-    files = [*done["files"], out / "experiment.toml"]
+    files = done["files"]
     print(f"wrote {len(files)} files to {out}/: {', '.join(f.name for f in files)}")
     print(f"elapsed: {time.perf_counter() - start:.1f} s")
     return 0
@@ -923,7 +950,7 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
     _check_budget(args, specs)
     _prepare_all(specs)
     out = Path(args.out if args.out is not None else "results/reproduce")
-    _check_out(out)
+    _check_out(out, args.force)
     workers = _workers(args)
     print(
         f"asf reproduce: worlds a, b, c × methods single, full, asf; {settings['n_runs']} runs × "
@@ -941,10 +968,13 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
                 command=command,
                 on_run=lambda _i, _r: progress.update(),
                 formats=formats,
+                force=args.force,
             )
     except RunsInterrupted as stop:
         written = sorted(out.glob("results-*.json")) if out.is_dir() else []
         return _interrupted("asf reproduce", written, stop)
+    except (OutputError, OutputLockedError) as exc:
+        raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
     elapsed = time.perf_counter() - start

@@ -20,6 +20,7 @@ from asf.experiments.methods import (
     make_agents,
     register_method,
 )
+from asf.experiments.output import Output, OutputError, OutputLockedError, check_out
 from asf.experiments.parallel import (
     DENSE_LIMIT,
     SEED_DERIVATION,
@@ -92,3 +93,4 @@ __all__ += ["Progress", "format_duration"]
 __all__ += ["CSV_DTYPES", "export_csv", "load", "load_csv", "runs_table"]
 __all__ += ["ROLES", "class_path", "import_object"]
 __all__ += ["RUN_COLUMNS", "TRIAL_COLUMNS"]
+__all__ += ["Output", "OutputError", "OutputLockedError", "check_out"]

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -85,13 +82,16 @@ def compare_methods(
     workers: int = 1,
     on_run: Any = None,
     formats: Sequence[str] = ("png",),
+    force: bool = False,
+    extra_files: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """Run ``specs`` (one per method, same world); write results, compare.md and compare.png.
 
-    Everything is written into a temporary folder beside ``out`` and moved into ``out`` only
-    when complete, so a failure leaves no half-written output. On Ctrl-C
-    (:class:`~asf.experiments.RunsInterrupted`) the finished runs of each method are written
-    into ``out``, marked partial where a method did not finish.
+    ``out`` is checked and locked before the first run (:class:`~asf.experiments.Output`);
+    everything is written into a temporary folder beside it that replaces ``out`` in one rename
+    when complete, so ``out`` holds the old results or the new ones, never a mix. On Ctrl-C
+    (:class:`~asf.experiments.RunsInterrupted`) the finished runs of each method replace
+    ``out`` the same way, marked partial where a method did not finish.
 
     Parameters
     ----------
@@ -105,6 +105,10 @@ def compare_methods(
         ``on_run(i, record)`` after each finished run.
     formats : sequence of str
         Figure formats (``compare.png``, ``.svg``, ``.pdf``).
+    force : bool, default False
+        Replace an ``out`` that holds results already (otherwise refused before any run).
+    extra_files : mapping of str to str, optional
+        More text files to write into ``out`` with the rest (``experiment.toml``).
 
     Returns
     -------
@@ -114,38 +118,36 @@ def compare_methods(
     names = [spec.method_name for spec in specs]
     if len(set(names)) != len(names):
         raise ValueError(f"each method is compared once; got {', '.join(names)}")
-    try:
-        records = run_many(list(specs), workers, on_run=on_run)
-    except RunsInterrupted as stop:
-        _write_partial(Path(out), specs, stop)
-        raise
-    results = {
-        spec.method_name: make_results(spec, recs)
-        for spec, recs in zip(specs, records, strict=True)
-    }
-    out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
-    try:
+    from asf.experiments import plots
+    from asf.experiments.output import Output
+
+    with Output(out, force=force) as o:  # checked, locked and its temporary folder made first
+        tmp = o.tmp
+        try:
+            records = run_many(list(specs), workers, on_run=on_run)
+        except RunsInterrupted as stop:
+            _write_partial(tmp, specs, stop)
+            _write_extra(tmp, extra_files or {})
+            o.commit()
+            raise
+        results = {
+            spec.method_name: make_results(spec, recs)
+            for spec, recs in zip(specs, records, strict=True)
+        }
         files = [write_results(tmp / result_file_name(m), r) for m, r in results.items()]
         layout = next(iter(results.values())).layout
-        from asf.experiments import plots
-
         fig = plots.compare_figure(results, name=name)
         figures = plots.save_figure(fig, tmp / "compare", list(formats))
         files += figures
         text = compare_markdown(name, layout, results, figure=figures[0].name)
         files.append(write_text_atomic(tmp / "compare.md", text))
-        out.mkdir(parents=True, exist_ok=True)
-        moved = []
-        for f in files:
-            target = out / f.name
-            os.replace(f, target)
-            moved.append(target)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return {"results": results, "files": moved}
+        files += _write_extra(tmp, extra_files or {})
+        final = o.commit()
+    return {"results": results, "files": [final / f.name for f in files]}
+
+
+def _write_extra(folder: Path, extra: Mapping[str, str]) -> list[Path]:
+    return [write_text_atomic(folder / name, text) for name, text in extra.items()]
 
 
 def result_file_name(method: str) -> str:

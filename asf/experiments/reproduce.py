@@ -1,16 +1,15 @@
 """``asf reproduce``: the paper's three worlds × three methods, figures 1 and 3, and summary.md.
 
-Everything is computed and written into a temporary folder next to the output folder first; only
-when every file is complete are they moved into place (each by an atomic rename), so an
-interrupted or failed reproduction leaves the output folder as it was.
+The output folder is checked and locked before the first run; everything is written into a
+temporary folder beside it, which replaces it in one atomic exchange when complete
+(:class:`~asf.experiments.Output`), so a failed reproduction leaves the output folder as it was
+and a reader never sees old and new files mixed.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import shutil
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -115,6 +114,7 @@ def reproduce_paper(
     log: Callable[[str], None] | None = None,
     on_run: Callable[[int, RunRecord], None] | None = None,
     formats: Sequence[str] = ("png",),
+    force: bool = False,
 ) -> Reproduction:
     """Run the paper's experiments and write every output into ``out``.
 
@@ -137,6 +137,8 @@ def reproduce_paper(
         Called as ``on_run(i, record)`` after every finished run (progress).
     formats : sequence of str, default ("png",)
         Formats of the figures, among ``"png"``, ``"svg"``, ``"pdf"``.
+    force : bool, default False
+        Replace an ``out`` that holds results already (otherwise refused before any run).
 
     Returns
     -------
@@ -171,12 +173,13 @@ def reproduce_paper(
     for w in FIGURE1_WORLDS:
         if not specs[keys.index((w, "single"))].record_signals:
             raise ValueError(f"figure 1 needs the signals of single-agent runs on world {w}")
-    out = Path(out)
-    parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
+    from asf.experiments.output import Output
+
     start = time.perf_counter()
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
-    try:
+    # out is checked and locked, its temporary sibling made, before the first run; the
+    # temporary folder replaces out in one rename (old results or new, never a mix).
+    with Output(out, force=force) as o:
+        tmp = o.tmp
         results: dict[tuple[str, str], Results] = {}
         files: list[Path] = []
 
@@ -204,9 +207,7 @@ def reproduce_paper(
                 written = write_results(tmp / name, res)
                 if written not in files:
                     files.append(written)
-            out.mkdir(parents=True, exist_ok=True)
-            for f in files:
-                os.replace(f, out / f.name)
+            o.commit()
             raise
         ordered = {k: results[k] for k in keys}
         n_results = len(files)
@@ -218,17 +219,10 @@ def reproduce_paper(
             files.append(write_text_atomic(tmp / "summary.md", text))
         except KeyboardInterrupt:
             # Every run finished: keep the results files, drop the figures and the summary.
-            out.mkdir(parents=True, exist_ok=True)
-            for f in files[:n_results]:
-                os.replace(f, out / f.name)
+            for f in files[n_results:]:
+                f.unlink(missing_ok=True)
+            o.commit()
             records = [list(results[k].runs) for k in keys]
             raise RunsInterrupted(records, [True] * len(keys)) from None
-        out.mkdir(parents=True, exist_ok=True)
-        placed = []
-        for f in files:
-            target = out / f.name
-            os.replace(f, target)
-            placed.append(target)
-        return Reproduction(placed, ordered)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        final = o.commit()
+        return Reproduction([final / f.name for f in files], ordered)

@@ -66,7 +66,7 @@ def test_a_failed_reproduction_leaves_the_folder_as_it_was(
     monkeypatch.setattr(plots_module, "figure3", broken)
     specs = reproduce_specs(n_runs=1, n_trials=2)
     with pytest.raises(RuntimeError, match="figure failed"):
-        reproduce_paper(out, specs, log=lambda _s: None)
+        reproduce_paper(out, specs, log=lambda _s: None, force=True)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.md"]
     assert (out / "summary.md").read_text(encoding="utf-8") == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
@@ -122,3 +122,33 @@ def test_ctrl_c_while_drawing_keeps_every_finished_result(
         res = read_results(out / name)
         assert not res.partial and res.n_runs == 2
     assert not list(tmp_path.glob(".out.*")), "temporary folder left behind"
+
+
+def test_a_folder_with_results_is_refused_before_any_run_without_force(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from asf.experiments import OutputError
+    from asf.experiments import reproduce as reproduce_module
+
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "summary.md").write_text("old", encoding="utf-8")
+
+    def no_runs(*_a: object, **_k: object) -> None:
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(reproduce_module, "run_many", no_runs)
+    with pytest.raises(OutputError, match="--force"):
+        reproduce_paper(out, reproduce_specs(n_runs=1, n_trials=2))
+    assert [p.name for p in out.iterdir()] == ["summary.md"]
+
+
+def test_force_replaces_the_folder_whole(tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine", encoding="utf-8")
+    done = reproduce_paper(out, reproduce_specs(n_runs=1, n_trials=2), force=True)
+    names = sorted(p.name for p in out.iterdir())
+    assert "notes.txt" not in names and "summary.md" in names
+    assert sorted(p.name for p in done.files) == names
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
