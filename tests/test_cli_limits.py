@@ -11,7 +11,9 @@ from asf import cli
 from asf.experiments.parallel import available_cpus
 
 
-def _refused(argv: list[str], capsys: pytest.CaptureFixture[str], *words: str) -> str:
+def _refused(
+    argv: list[str], capsys: pytest.CaptureFixture[str], *words: str, started: bool = False
+) -> str:
     try:
         code = cli.main(argv)
     except SystemExit as exc:  # argparse's own errors exit from inside the parser
@@ -22,7 +24,10 @@ def _refused(argv: list[str], capsys: pytest.CaptureFixture[str], *words: str) -
     assert len(lines) == 1, captured.err
     for w in words:
         assert w in lines[0], lines[0]
-    assert captured.out == ""  # nothing started
+    if not started:
+        assert captured.out == ""  # nothing started
+    else:  # the command's first line at most: no run reported
+        assert len(captured.out.splitlines()) <= 1
     return lines[0]
 
 
@@ -117,3 +122,35 @@ def test_a_huge_radius_ends_at_once(tmp_path: Path) -> None:
     out = tmp_path / "out"
     argv = ["run", "--world", "b", "--method", "region", "--radius", str(10**9), "--runs", "1"]
     assert cli.main([*argv, "--trials", "2", "--workers", "1", "--out", str(out), "-q"]) == 0
+
+
+def _run(out: Path, *extra: str) -> list[str]:
+    return ["run", "--world", "a", "--method", "single", "--runs", "1", "--trials", "2",
+            "--workers", "1", "--out", str(out), "-q", *extra]
+
+
+def test_a_folder_with_results_needs_force_and_is_then_replaced_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert cli.main(_run(out)) == 0
+    (out / "mine.txt").write_text("notes")
+    capsys.readouterr()
+    _refused(_run(out), capsys, "already holds results", "--force")
+    assert (out / "mine.txt").exists()
+    assert cli.main(_run(out, "--force")) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["experiment.toml", "results.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no lock, no temporary left
+
+
+def test_a_second_writer_of_one_folder_is_refused_naming_the_lock(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from asf.experiments import Output
+
+    out = tmp_path / "out"
+    with Output(out, command="another asf command"):
+        line = _refused(_run(out, "--force"), capsys, ".out.lock", started=True)
+        assert "another asf command" in line
+        assert not out.exists()
+    assert cli.main(_run(out)) == 0
