@@ -1059,10 +1059,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    # A shell starts a background job with SIGINT ignored, and Python keeps it so: then
+    # `kill -INT` could not stop a command. Ctrl-C and SIGINT always stop it cleanly.
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return _main(argv)
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 def _main(argv: Sequence[str] | None) -> int:

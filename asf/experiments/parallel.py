@@ -14,13 +14,19 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import logging
 import math
 import multiprocessing
 import os
 import platform
 import signal
-from collections.abc import Callable, Mapping, Sequence
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from types import FrameType
 from typing import Any, get_args
 
 import attrs
@@ -454,9 +460,102 @@ def _task(
     return i, run_one(spec, r, factory(spec, r) if factory is not None else ())
 
 
-def _worker_init() -> None:
-    # The main process alone handles Ctrl-C; it stops the workers (Pool.terminate).
+#: How often (seconds) a worker's watchdog checks that its parent is still there.
+WATCHDOG_INTERVAL = 0.5
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (a dead process not yet reaped)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, someone else's
+        pass
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except FileNotFoundError:
+        return not sys.platform.startswith("linux")
+    except OSError:  # no /proc here: trust kill(0)
+        return True
+    # "pid (comm) state ...": comm may hold spaces and parentheses, the state follows the last ")"
+    fields = stat[stat.rfind(b")") + 1 :].split()
+    return not fields or fields[0] not in (b"Z", b"X")
+
+
+def _parent_gone(parent: int, ppid: int) -> bool:
+    # A process whose parent died is handed to init (or a subreaper): its ppid changes. When
+    # ``parent`` is not the ppid (a fork server's workers), whether it still exists is looked at.
+    return os.getppid() != ppid or (parent != ppid and not _pid_alive(parent))
+
+
+def _set_pdeathsig() -> bool:
+    """Ask Linux to SIGKILL this process when its parent dies (``PR_SET_PDEATHSIG``).
+
+    Returns whether the request was accepted (never on other systems). The signal follows the
+    thread that created the process: workers are made by the thread that calls :func:`run_many`
+    (which waits for them) or by the pool's own thread while the pool lives.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        prctl = libc.prctl
+        prctl.restype = ctypes.c_int
+        ok = prctl(
+            ctypes.c_int(_PR_SET_PDEATHSIG),
+            ctypes.c_ulong(signal.SIGKILL),
+            ctypes.c_ulong(0),
+            ctypes.c_ulong(0),
+            ctypes.c_ulong(0),
+        )
+    except (OSError, AttributeError, TypeError, ValueError):  # pragma: no cover - no libc
+        return False
+    return bool(ok == 0)
+
+
+def _start_watchdog(parent: int, ppid: int, interval: float = WATCHDOG_INTERVAL) -> None:
+    """A daemon thread ending this process (``os._exit(1)``) once ``parent`` is gone.
+
+    Every ``interval`` seconds it checks that this process's parent is still ``ppid`` and, if
+    ``parent`` is another process (workers made by a fork server), that ``parent`` still exists.
+    """
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if _parent_gone(parent, ppid):
+                os._exit(1)
+
+    threading.Thread(target=watch, name="asf-parent-watchdog", daemon=True).start()
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make sure this worker does not outlive the process ``parent`` that started the pool.
+
+    Linux's parent-death signal where available (immediate, even when the parent is SIGKILLed),
+    and everywhere a watchdog thread checking every :data:`WATCHDOG_INTERVAL` seconds.
+    """
+    ppid = os.getppid()
+    if ppid != parent and not _pid_alive(parent):
+        # The parent died before this process could look: it was handed to init already.
+        os._exit(1)
+    if _set_pdeathsig() and os.getppid() != ppid:
+        # The parent died before the request took effect: no signal will come.
+        os._exit(1)
+    _start_watchdog(parent, ppid)
+
+
+def _worker_init(parent: int | None = None) -> None:
+    """Initializer of the pool's workers; ``parent``: the pid of the process running the pool."""
+    # The main process alone handles Ctrl-C and SIGTERM; it stops the workers (Pool.terminate,
+    # which sends them SIGTERM: its default action, not a handler inherited through fork).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if parent is not None:
+        _die_with_parent(parent)
 
 
 def available_cpus() -> int:
@@ -468,7 +567,7 @@ def available_cpus() -> int:
 
 
 class RunsInterrupted(KeyboardInterrupt):
-    """Raised by :func:`run_many` on Ctrl-C; ``records`` holds every run that finished.
+    """Raised by :func:`run_many` on Ctrl-C or SIGTERM; ``records`` holds every finished run.
 
     Attributes
     ----------
@@ -476,12 +575,144 @@ class RunsInterrupted(KeyboardInterrupt):
         ``records[i]``: the finished runs of ``specs[i]``, in run order (maybe with gaps).
     complete : list of bool
         Whether every run of ``specs[i]`` finished.
+    signal : signal.Signals
+        What stopped the runs: ``SIGINT`` (Ctrl-C, or a ``KeyboardInterrupt`` raised by a
+        callback) or ``SIGTERM``. A command exits with ``128 + signal`` (130 or 143).
     """
 
-    def __init__(self, records: list[list[RunRecord]], complete: list[bool]) -> None:
-        super().__init__("interrupted")
+    def __init__(
+        self,
+        records: list[list[RunRecord]],
+        complete: list[bool],
+        *,
+        signal: signal.Signals = signal.SIGINT,
+    ) -> None:
+        sig = _Signals(signal)
+        super().__init__("interrupted" if sig == _Signals.SIGINT else f"interrupted by {sig.name}")
         self.records = records
         self.complete = complete
+        self.signal = sig
+
+
+_Signals = signal.Signals
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread while :func:`run_many` runs."""
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def _restore(signum: int, previous: Any) -> None:
+    # getsignal gives None for a handler not installed from Python: the default is the best guess
+    signal.signal(signum, signal.SIG_DFL if previous is None else previous)
+
+
+def _as_default_in_child(owner: int, signum: int) -> bool:
+    """In a process forked from ``owner`` before its initializer ran: act as by default."""
+    if os.getpid() == owner:
+        return False
+    if signum == signal.SIGTERM:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+    return True
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While in the block, SIGTERM raises :class:`_Terminated` (a ``KeyboardInterrupt``).
+
+    Only in the main thread (the only one Python runs signal handlers in); the previous handler
+    is restored at the end. A second SIGTERM while the first is being handled is ignored.
+    """
+    if not _in_main_thread():
+        yield
+        return
+    owner = os.getpid()
+    fired = False
+
+    def on_sigterm(signum: int, _frame: FrameType | None) -> None:
+        nonlocal fired
+        if _as_default_in_child(owner, signum) or fired:
+            return
+        fired = True
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield
+    finally:
+        _restore(signal.SIGTERM, previous)
+
+
+class _Pending:
+    """The first signal received while signals were deferred (``None``: none)."""
+
+    signum: int | None = None
+
+    def deliver(self) -> None:
+        """Raise the signal again, now that its handler is back (a no-op without one)."""
+        if self.signum is not None:
+            signum, self.signum = self.signum, None
+            signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[_Pending]:
+    """SIGINT and SIGTERM are recorded, not acted on, inside the block (main thread only).
+
+    For what must not be cut in the middle: starting the pool (a ``KeyboardInterrupt`` inside
+    ``Pool()`` would leave started workers without a pool to stop them) and stopping it. An
+    ignored signal stays ignored.
+    """
+    pending = _Pending()
+    if not _in_main_thread():
+        yield pending
+        return
+    owner = os.getpid()
+
+    def record(signum: int, _frame: FrameType | None) -> None:
+        if not _as_default_in_child(owner, signum) and pending.signum is None:
+            pending.signum = signum
+
+    saved: dict[int, Any] = {}
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(signum) is not signal.SIG_IGN:
+                saved[signum] = signal.signal(signum, record)
+        yield pending
+    finally:
+        for saved_signum, previous in saved.items():
+            _restore(saved_signum, previous)
+
+
+def _run_pool(
+    n: int,
+    jobs: Sequence[tuple[int, RunSpec, int, CallbackFactory | None]],
+    collect: Callable[[int, RunRecord], None],
+) -> None:
+    """The jobs on a pool of ``n`` workers, ``collect(i, record)`` for each as it finishes.
+
+    On any exception (Ctrl-C, SIGTERM, a failing run or callback) the workers are stopped at once
+    (``Pool.terminate``) before it propagates. The workers ignore SIGINT and die with this
+    process, even when it is SIGKILLed (:func:`_die_with_parent`).
+    """
+    ctx = multiprocessing.get_context()
+    with _signals_deferred() as pending:
+        pool = ctx.Pool(n, initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        pending.deliver()  # a signal that came while the pool started acts now
+        for i, rec in pool.imap_unordered(_task, jobs, chunksize=1):
+            collect(i, rec)
+    except BaseException:
+        with _signals_deferred():  # another Ctrl-C must not leave the workers half-stopped
+            pool.terminate()
+            pool.join()
+        raise
+    pool.close()
+    pool.join()
 
 
 def run_many(
@@ -520,8 +751,11 @@ def run_many(
     Raises
     ------
     RunsInterrupted
-        On Ctrl-C (``KeyboardInterrupt``): the workers are stopped and the exception carries
-        the runs that finished.
+        On Ctrl-C (``KeyboardInterrupt``) or SIGTERM: the workers are stopped at once and the
+        exception carries the runs that finished and the signal (its ``signal`` attribute).
+        Called from the main thread, ``run_many`` handles SIGTERM while it runs (the previous
+        handler is back when it returns or raises). Worker processes never outlive the calling
+        process, even when it is killed with SIGKILL.
     """
     positive_int("workers")(None, None, workers)
     jobs = [(i, spec, r, callbacks) for i, spec in enumerate(specs) for r in range(spec.n_runs)]
@@ -540,27 +774,21 @@ def run_many(
         return [[g[r] for r in sorted(g)] for g in got]
 
     try:
-        if workers == 1 or len(jobs) <= 1:
-            for job in jobs:
-                collect(*_task(job))
-        else:
-            n = min(workers, len(jobs))
-            pool = multiprocessing.get_context().Pool(n, initializer=_worker_init)
-            try:
-                for i, rec in pool.imap_unordered(_task, jobs, chunksize=1):
-                    collect(i, rec)
-            except BaseException:
-                pool.terminate()
-                raise
+        with _sigterm_interrupts():
+            if workers == 1 or len(jobs) <= 1:
+                for job in jobs:
+                    collect(*_task(job))
             else:
-                pool.close()
-            finally:
-                pool.join()
-    except KeyboardInterrupt:
+                _run_pool(min(workers, len(jobs)), jobs, collect)
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, RunsInterrupted):
+            sig = exc.signal
+        else:
+            sig = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
         done = ordered()
         complete = [len(d) == s.n_runs for d, s in zip(done, specs, strict=True)]
-        log.info("interrupted: %d runs had finished", sum(len(d) for d in done))
-        raise RunsInterrupted(done, complete) from None
+        log.info("interrupted (%s): %d runs had finished", sig.name, sum(len(d) for d in done))
+        raise RunsInterrupted(done, complete, signal=sig) from None
     return ordered()
 
 
