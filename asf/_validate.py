@@ -7,9 +7,22 @@ import numbers
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["in_closed", "in_half_open", "in_open", "in_open_closed", "one_of", "positive_int"]
+__all__ = [
+    "MAX_INT",
+    "in_closed",
+    "in_half_open",
+    "in_open",
+    "in_open_closed",
+    "one_of",
+    "positive_int",
+]
 
 Validator = Callable[[Any, Any, Any], None]
+
+#: Largest integer :func:`positive_int` accepts: ``2**63 - 1``, the largest machine (int64)
+#: integer. Larger values would overflow as soon as they reach numpy; no count, size or seed of
+#: this package needs more.
+MAX_INT = 2**63 - 1
 
 
 def _number(name: str, value: Any) -> float:
@@ -54,14 +67,21 @@ def in_half_open(name: str, lo: float, hi: float) -> Validator:
     return _range(name, lo, hi, False, True)
 
 
-def positive_int(name: str, minimum: int = 1) -> Validator:
-    """An ``int`` (not ``bool``) that is at least ``minimum``."""
+def positive_int(name: str, minimum: int = 1, maximum: int = MAX_INT) -> Validator:
+    """An ``int`` (not ``bool``) with ``minimum <= value <= maximum``.
+
+    ``maximum`` defaults to :data:`MAX_INT` (``2**63 - 1``), so that no integer from the outside
+    overflows when it reaches numpy.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise TypeError(f"{name} must be an integer, got {value!r} ({type(value).__name__})")
         if value < minimum:
             raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        if int(value) > maximum:
+            limit = "2**63 - 1, the largest machine integer" if maximum == MAX_INT else maximum
+            raise ValueError(f"{name} must be an integer <= {limit}, got {value!r}")
 
     return check
 

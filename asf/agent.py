@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable
 from typing import Any
 
@@ -78,6 +79,17 @@ class Agent:
     focus : StateFocus
     detector : ConvergenceDetector
     exploration : EpsilonGreedy
+        Or any object with ``select(values, stream)`` and ``start_trial(trial)``.
+
+    Raises
+    ------
+    TypeError
+        If ``index`` is not an integer or a part is not of its interface (the focus a
+        :class:`~asf.strategies.StateFocus`, the detector a
+        :class:`~asf.detectors.ConvergenceDetector`, the learner a
+        :class:`~asf.learners.TabularLearner`).
+    ValueError
+        If ``index`` is negative or the parts do not fit together (key counts, contraction).
     """
 
     index: int
@@ -99,6 +111,32 @@ class Agent:
     _learn: bool = attrs.field(init=False, default=True)
 
     def __attrs_post_init__(self) -> None:
+        index: object = self.index  # from the outside: any type at all
+        if isinstance(index, bool) or not isinstance(index, numbers.Integral):
+            raise TypeError(
+                f"index must be an integer >= 0, got {index!r} ({type(index).__name__})"
+            )
+        if int(index) < 0:
+            raise ValueError(f"index must be an integer >= 0, got {index!r}")
+        for part, value, interface in (
+            ("focus", self.focus, StateFocus),
+            ("detector", self.detector, ConvergenceDetector),
+            ("learner", self.learner, TabularLearner),
+        ):
+            if not isinstance(value, interface):
+                raise TypeError(
+                    f"{part} must be a {interface.__module__}.{interface.__name__} (a subclass "
+                    f"instance), got {value!r} ({type(value).__name__})"
+                )
+        missing = [
+            m for m in ("select", "start_trial") if not callable(getattr(self.exploration, m, None))
+        ]
+        if missing:
+            raise TypeError(
+                f"exploration must have methods select(values, stream) and start_trial(trial) "
+                f"(like asf.EpsilonGreedy); {type(self.exploration).__name__} lacks "
+                f"{', '.join(missing)}"
+            )
         if self.learner.table.n_keys != self.focus.n_keys:
             raise ValueError(
                 f"learner has {self.learner.table.n_keys} keys but the focus has "

@@ -25,10 +25,31 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["DenseTable", "LazyTable", "QTable", "Refinement", "Storage", "make_table"]
+__all__ = [
+    "DENSE_LIMIT",
+    "MAX_KEYS",
+    "DenseTable",
+    "LazyTable",
+    "QTable",
+    "Refinement",
+    "Storage",
+    "check_dense_size",
+    "make_table",
+]
 
 Storage = Literal["dense", "lazy"]
 Row = list[float]
+
+#: Most Q-values (keys x actions) a :class:`DenseTable` may allocate: 10,000,000 entries, about
+#: 1 GB as Python lists. The same value as ``asf.experiments.parallel.DENSE_LIMIT``, which applies
+#: it to whole runs. Larger tables are refused *before* anything is allocated; use
+#: ``storage='lazy'`` (:class:`LazyTable`), or assign a larger value to
+#: ``asf.qtable.DENSE_LIMIT`` if the memory is there.
+DENSE_LIMIT = 10_000_000
+
+#: Largest key space of any table: ``2**63 - 1`` keys, so that every key fits numpy's int64
+#: (:meth:`QTable.stored_keys`, :meth:`Refinement.parents`).
+MAX_KEYS = 2**63 - 1
 
 
 class Refinement(abc.ABC):
@@ -127,10 +148,39 @@ class QTable(abc.ABC):
 
 
 def _check_sizes(n_keys: int, n_actions: int) -> None:
-    if not isinstance(n_keys, (int, np.integer)) or n_keys < 1:
-        raise ValueError(f"n_keys must be a positive integer, got {n_keys!r}")
-    if not isinstance(n_actions, (int, np.integer)) or n_actions < 1:
-        raise ValueError(f"n_actions must be a positive integer, got {n_actions!r}")
+    for name, value in (("n_keys", n_keys), ("n_actions", n_actions)):
+        # ValueError for a wrong type too: the documented contract of the table constructors.
+        if (
+            isinstance(value, (bool, np.bool_))
+            or not isinstance(value, (int, np.integer))
+            or value < 1
+        ):
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if value > MAX_KEYS:
+            raise ValueError(
+                f"{name} must be at most 2**63 - 1 (asf.qtable.MAX_KEYS, keys must fit int64), "
+                f"got {value!r}"
+            )
+
+
+def check_dense_size(n_keys: int, n_actions: int, what: str = "DenseTable") -> None:
+    """Refuse a dense table of more than :data:`DENSE_LIMIT` entries, before it is allocated.
+
+    Raises
+    ------
+    ValueError
+        Naming ``what``, the sizes, the limit and how to lift it (and for sizes that are not
+        positive integers within :data:`MAX_KEYS`).
+    """
+    _check_sizes(n_keys, n_actions)
+    entries = int(n_keys) * int(n_actions)
+    if entries > DENSE_LIMIT:
+        raise ValueError(
+            f"{what}: n_keys={int(n_keys):,} x n_actions={int(n_actions):,} = {entries:,} "
+            f"Q-values, more than dense storage allows (asf.qtable.DENSE_LIMIT = "
+            f"{DENSE_LIMIT:,}); use storage='lazy' (rows allocated only when touched) or raise "
+            f"asf.qtable.DENSE_LIMIT"
+        )
 
 
 class DenseTable(QTable):
@@ -152,7 +202,7 @@ class DenseTable(QTable):
     """
 
     def __init__(self, n_keys: int, n_actions: int, initial: float = 0.0) -> None:
-        _check_sizes(n_keys, n_actions)
+        check_dense_size(n_keys, n_actions)
         self.n_keys = int(n_keys)
         self.n_actions = int(n_actions)
         self.rows: list[Row] = [[float(initial)] * self.n_actions for _ in range(self.n_keys)]
@@ -183,6 +233,7 @@ class DenseTable(QTable):
 
     def refine(self, refinement: Refinement) -> DenseTable:
         _check_refinement(self, refinement)
+        check_dense_size(refinement.n_keys_after, self.n_actions, "refining a DenseTable")
         rows = self.rows
         # Copying each parent's row list shares its float objects: the values are the same
         # objects, and the new table holds 0.47x the memory of one rebuilt through numpy

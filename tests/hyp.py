@@ -66,6 +66,7 @@ from typing import NamedTuple
 import attrs
 import numpy as np
 import numpy.typing as npt
+from hypothesis import assume
 from hypothesis import strategies as st
 
 from asf.envs.gridworld import Layout
@@ -447,19 +448,27 @@ def layout_specs(
     max_width: int = 6,
     obstacles: bool = True,
 ) -> LayoutSpec:
-    """A random valid layout: 2-4 agents, distinct start and goal cells, random obstacles."""
+    """A random valid layout: 2-4 agents, distinct start and goal cells, random obstacles.
+
+    Valid includes reachable: every agent can reach its goal around the obstacles and the other
+    agents' goals (the grid world's default rules); placements that cannot are redrawn.
+    """
     n = draw(st.integers(min_agents, max_agents))
     height = draw(st.integers(1, max_height))
     width = draw(st.integers(max(1, -(-2 * n // height)), max(max_width, -(-2 * n // height))))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    cells = rng.permutation(height * width).tolist()
-    starts = cells[:n]
-    goals = cells[n : 2 * n]
-    rest = cells[2 * n :]
-    walls: set[int] = set()
-    if obstacles and rest:
-        density = draw(st.sampled_from([0.0, 0.15, 0.3, 0.6]))
-        walls = {c for c in rest if rng.random() < density}
+    density = draw(st.sampled_from([0.0, 0.15, 0.3, 0.6])) if obstacles else 0.0
+    for _attempt in range(50):
+        cells = rng.permutation(height * width).tolist()
+        starts = cells[:n]
+        goals = cells[n : 2 * n]
+        rest = cells[2 * n :]
+        walls: set[int] = {c for c in rest if rng.random() < density} if density else set()
+        lay = Layout(height, width, frozenset(walls), tuple(starts), tuple(goals))
+        if not lay.unreachable(block_other_goals=True):
+            break
+    else:
+        assume(False)
     grid = [["."] * width for _ in range(height)]
     for c in walls:
         grid[c // width][c % width] = "#"

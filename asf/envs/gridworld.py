@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import attrs
 import numpy as np
 
 from asf.envs.base import MultiAgentEnv, StepResult
 
-__all__ = ["ACTIONS", "GridWorld", "Layout"]
+__all__ = ["ACTIONS", "MAX_CELLS", "MAX_SIDE", "GridWorld", "Layout"]
+
+#: Most cells (rows x columns, obstacles included) of a layout: 1,000,000, a 1000 x 1000 grid.
+#: Checked before any move table is built (a 1000 x 1000 world of two agents takes about 0.5 GB
+#: and 2 s to build). Assign a larger value to ``asf.envs.gridworld.MAX_CELLS`` to lift it.
+MAX_CELLS = 1_000_000
+#: Most rows, and most columns, of a layout: 10,000 (``asf.envs.gridworld.MAX_SIDE``).
+MAX_SIDE = 10_000
 
 #: Action names, in index order: the paper's "move east, south, west, north, and stand still".
 ACTIONS = ("east", "south", "west", "north", "stay")
@@ -21,6 +28,58 @@ _ALLOWED = "'.' free, '#' obstacle, digits 0-9 (agent starts), letters a-j (thei
 
 def _at(row: int, col: int) -> str:
     return f"row {row + 1}, column {col + 1}"
+
+
+def _check_extent(height: int, width: int) -> None:
+    """Refuse grids beyond :data:`MAX_SIDE` or :data:`MAX_CELLS` (before anything is built)."""
+    for name, value in (("height", height), ("width", width)):
+        if value > MAX_SIDE:
+            raise ValueError(
+                f"layout {name} is {value:,} cells, more than allowed ({MAX_SIDE:,}, "
+                f"asf.envs.gridworld.MAX_SIDE)"
+            )
+    if height * width > MAX_CELLS:
+        raise ValueError(
+            f"layout is {height:,} x {width:,} = {height * width:,} cells, more than allowed "
+            f"({MAX_CELLS:,}, asf.envs.gridworld.MAX_CELLS; raise it to lift the limit if the "
+            f"memory is there)"
+        )
+
+
+def _labels(height: int, width: int, closed: frozenset[int] | set[int]) -> list[int]:
+    """Connected components of the open cells (4-neighbourhood); -1 for closed cells."""
+    n = height * width
+    label = [-1] * n
+    current = 0
+    for seed in range(n):
+        if label[seed] != -1 or seed in closed:
+            continue
+        label[seed] = current
+        stack = [seed]
+        while stack:
+            cell = stack.pop()
+            r, c = divmod(cell, width)
+            for nb, ok in (
+                (cell + 1, c + 1 < width),
+                (cell - 1, c > 0),
+                (cell + width, r + 1 < height),
+                (cell - width, r > 0),
+            ):
+                if ok and label[nb] == -1 and nb not in closed:
+                    label[nb] = current
+                    stack.append(nb)
+        current += 1
+    return label
+
+
+def _neighbours(cell: int, height: int, width: int) -> list[int]:
+    r, c = divmod(cell, width)
+    out = []
+    for dr, dc in _DELTAS[:4]:
+        rr, cc = r + dr, c + dc
+        if 0 <= rr < height and 0 <= cc < width:
+            out.append(rr * width + cc)
+    return out
 
 
 @attrs.frozen
@@ -56,7 +115,11 @@ class Layout:
 
         ``.`` is a free cell, ``#`` an obstacle, a digit ``0``-``9`` the start of agent 0-9 and a
         letter ``a``-``j`` the goal of agent 0-9. Surrounding blank lines and the indentation
-        common to all lines are ignored. Agents must be numbered ``0 .. n-1``.
+        common to all lines are ignored, as are a leading UTF-8 byte-order mark and the ``\r`` of
+        CRLF (or CR) line ends, so a file reads the same whatever editor wrote it. Agents must be
+        numbered ``0 .. n-1``, and every agent's goal must be reachable from its start around the
+        obstacles (:meth:`unreachable`; :class:`GridWorld` also checks its own rules). At most
+        :data:`MAX_CELLS` cells and :data:`MAX_SIDE` rows or columns.
 
         Raises
         ------
@@ -72,13 +135,22 @@ class Layout:
         >>> lay.width, lay.height, lay.starts, lay.goals, sorted(lay.obstacles)
         (3, 2, (0, 3), (2, 5), [4])
         """
+        layout = cls._parse(text)
+        layout._check_reachable(block_other_goals=False)
+        return layout
+
+    @classmethod
+    def _parse(cls, text: str) -> Layout:
+        """:meth:`parse` without the reachability check."""
         if not isinstance(text, str):
             raise TypeError(f"a layout must be a string, got {type(text).__name__}")
+        text = text.removeprefix("\ufeff").replace("\r\n", "\n").replace("\r", "\n")
         lines = textwrap.dedent(text).strip("\n").split("\n")
         lines = [ln.rstrip() for ln in lines]
         if not any(lines):
             raise ValueError("layout is empty: give at least one row of cells")
         width = len(lines[0])
+        _check_extent(len(lines), max(len(ln) for ln in lines))
         starts: dict[int, tuple[int, int]] = {}
         goals: dict[int, tuple[int, int]] = {}
         obstacles = set()
@@ -133,6 +205,80 @@ class Layout:
             obstacles=frozenset(obstacles),
             starts=tuple(starts[i][0] * width + starts[i][1] for i in range(n)),
             goals=tuple(goals[i][0] * width + goals[i][1] for i in range(n)),
+        )
+
+    def __attrs_post_init__(self) -> None:
+        for name in ("height", "width"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"layout {name} must be a positive integer, got {value!r}")
+        _check_extent(self.height, self.width)
+        if not self.starts or len(self.starts) != len(self.goals):
+            raise ValueError(
+                f"a layout needs one goal per agent and at least one agent, got "
+                f"{len(self.starts)} starts and {len(self.goals)} goals"
+            )
+        n = self.height * self.width
+        for name, cells in (
+            ("starts", self.starts),
+            ("goals", self.goals),
+            ("obstacles", self.obstacles),
+        ):
+            bad = [
+                c
+                for c in cells
+                if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 0 <= c < n
+            ]
+            if bad:
+                raise ValueError(f"layout {name} must be cells in range({n}), got {bad[0]!r}")
+
+    def unreachable(self, block_other_goals: bool = False) -> list[int]:
+        """Agents whose goal cannot be reached from their start, in index order.
+
+        Moves go to the four neighbouring cells inside the grid, never onto an obstacle and,
+        with ``block_other_goals``, never onto another agent's goal (the :class:`GridWorld`
+        rule of that name). Other agents are not in the way: they move.
+        """
+        h, w = self.height, self.width
+        base = set(self.obstacles)
+        if block_other_goals:
+            base |= set(self.goals)
+        label = _labels(h, w, base)
+        out = []
+        for i, (start, goal) in enumerate(zip(self.starts, self.goals, strict=True)):
+            start_nbs = _neighbours(start, h, w)
+            if start == goal or (goal in start_nbs and goal not in self.obstacles):
+                continue
+            if label[start] != -1:
+                from_start = {label[start]}
+            else:  # a start on a closed cell (only in a Layout built by hand) can step off it
+                from_start = {label[c] for c in start_nbs} - {-1}
+            if not block_other_goals:
+                if label[goal] in from_start:
+                    continue
+            elif goal not in self.obstacles:
+                # In agent i's grid its own goal is open: the start reaches it if it shares an
+                # area with a cell next to it.
+                if from_start & {label[c] for c in _neighbours(goal, h, w)}:
+                    continue
+            out.append(i)
+        return out
+
+    def _check_reachable(self, block_other_goals: bool) -> None:
+        bad = self.unreachable(block_other_goals)
+        if not bad:
+            return
+        i = bad[0]
+        walls = "obstacles and the grid's edges"
+        if block_other_goals:
+            walls = (
+                "obstacles, the grid's edges and the other agents' goals "
+                "(closed to it with block_other_goals=True)"
+            )
+        raise ValueError(
+            f"agent {i} cannot reach its goal '{_GOALS[i] if i < len(_GOALS) else i}' at "
+            f"{_at(*self.coords(self.goals[i]))} from its start at "
+            f"{_at(*self.coords(self.starts[i]))}: {walls} are in the way"
         )
 
     @property
@@ -193,6 +339,13 @@ class GridWorld(MultiAgentEnv):
     block_other_goals : bool, default True
         Whether another agent's goal cell is closed to an agent.
 
+    Raises
+    ------
+    ValueError
+        For a bad layout (:meth:`Layout.parse`), a grid beyond :data:`MAX_CELLS` or
+        :data:`MAX_SIDE`, or an agent that cannot reach its goal under these rules
+        (:meth:`Layout.unreachable`), naming the agent and its start and goal cells.
+
     Examples
     --------
     >>> env = GridWorld('''
@@ -216,7 +369,9 @@ class GridWorld(MultiAgentEnv):
         goal_reward: float = 10.0,
         block_other_goals: bool = True,
     ) -> None:
-        self.layout = layout if isinstance(layout, Layout) else Layout.parse(layout)
+        self.layout = layout if isinstance(layout, Layout) else Layout._parse(layout)
+        # The goals must be reachable under this world's rules (other goals closed or not).
+        self.layout._check_reachable(bool(block_other_goals))
         for name, value in (
             ("step_reward", step_reward),
             ("collision_reward", collision_reward),
@@ -236,18 +391,18 @@ class GridWorld(MultiAgentEnv):
         self.n_agents = lay.n_agents
         self.n_actions = (len(ACTIONS),) * self.n_agents
         self.state_sizes = (lay.n_cells,) * self.n_agents
+        self._base_moves = self._rows(set(lay.obstacles), range(lay.n_cells))
         self._moves = tuple(self._move_table(i) for i in range(self.n_agents))
+        del self._base_moves
         self._pos: list[int] = list(lay.starts)
         self._finished: list[bool] = [False] * self.n_agents
         self._collisions = 0
 
-    def _move_table(self, agent: int) -> tuple[tuple[int, ...], ...]:
+    def _rows(self, closed: set[int], cells: Iterable[int]) -> list[tuple[int, ...]]:
+        """Move rows of ``cells``: the cell each action leads to, ``closed`` cells refused."""
         lay = self.layout
-        closed = set(lay.obstacles)
-        if self.block_other_goals:
-            closed |= {g for j, g in enumerate(lay.goals) if j != agent}
-        table = []
-        for cell in range(lay.n_cells):
+        out = []
+        for cell in cells:
             r, c = lay.coords(cell)
             row = []
             for dr, dc in _DELTAS:
@@ -255,7 +410,24 @@ class GridWorld(MultiAgentEnv):
                 target = rr * lay.width + cc
                 inside = 0 <= rr < lay.height and 0 <= cc < lay.width
                 row.append(target if inside and target not in closed else cell)
-            table.append(tuple(row))
+            out.append(tuple(row))
+        return out
+
+    def _move_table(self, agent: int) -> tuple[tuple[int, ...], ...]:
+        lay = self.layout
+        base = getattr(self, "_base_moves", None)
+        if base is None:
+            base = self._rows(set(lay.obstacles), range(lay.n_cells))
+        if not self.block_other_goals:
+            return tuple(base)
+        extra = {g for j, g in enumerate(lay.goals) if j != agent} - lay.obstacles
+        # Only the rows of cells next to a closed goal differ from the obstacle-only table; the
+        # others are shared between agents (same values, a fraction of the memory).
+        touched = sorted({n for g in extra for n in _neighbours(g, lay.height, lay.width)})
+        table = list(base)
+        closed = set(lay.obstacles) | extra
+        for cell, row in zip(touched, self._rows(closed, touched), strict=True):
+            table[cell] = row
         return tuple(table)
 
     @property

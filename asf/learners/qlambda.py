@@ -13,7 +13,7 @@ import numpy as np
 from asf._validate import in_closed, in_half_open, in_open_closed, one_of
 from asf.components import BuildContext, param
 from asf.learners.base import TabularLearner
-from asf.qtable import QTable, Refinement, Storage, make_table
+from asf.qtable import QTable, Refinement, Storage, check_dense_size, make_table
 from asf.stats import UpdateStats
 
 __all__ = ["QLambda"]
@@ -73,7 +73,9 @@ class QLambda(TabularLearner):
     initial : float, default 0.0
         Initial Q-value.
     storage : {"dense", "lazy"}, default "dense"
-        Table backend (:mod:`asf.qtable`).
+        Table backend (:mod:`asf.qtable`). Dense storage refuses more than
+        :data:`asf.qtable.DENSE_LIMIT` entries (``n_keys * n_actions``) before allocating
+        anything; lazy storage takes key spaces up to :data:`asf.qtable.MAX_KEYS`.
     record_by_state : bool, default False
         Also report ``(abs_change, n_changed)`` per own local state in
         :attr:`~asf.stats.UpdateStats.by_state`; needs ``state_of_key``.
@@ -158,6 +160,8 @@ class QLambda(TabularLearner):
     def __attrs_post_init__(self) -> None:
         if self.record_by_state and not callable(self.state_of_key):
             raise ValueError("record_by_state=True needs state_of_key, a callable key -> state")
+        if self.storage == "dense":
+            check_dense_size(self.n_keys, self.n_actions, "QLambda(storage='dense')")
         self.table = make_table(self.storage, self.n_keys, self.n_actions, self.initial)
         self._rows = self.table.rows
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import bisect
 import math
+import numbers
+import reprlib
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -31,7 +33,17 @@ from asf.qtable import Refinement
 from asf.stats import Verdict
 from asf.strategies.base import JointState, StateFocus
 
-__all__ = ["ComponentFocus", "FocusMap", "MapRefinement"]
+__all__ = ["MAX_JOINT_STATES", "MAX_LOCAL_STATES", "ComponentFocus", "FocusMap", "MapRefinement"]
+
+#: Most local states of any one component a focus map takes: 1,000,000 (a 1000 x 1000 grid, the
+#: grid world's cell limit). A map builds Python structures per own local state (about 150 bytes
+#: each, 300 for a full-state map; 10**7 states measured 1.3 GB), so larger sizes are refused
+#: before anything is allocated. Assign a larger value to
+#: ``asf.strategies.component.MAX_LOCAL_STATES`` to lift it.
+MAX_LOCAL_STATES = 1_000_000
+#: Largest joint space (product of ``sizes``) whose keys a focus map computes: ``2**62``, so that
+#: every key, and every key times a number of actions, fits int64.
+MAX_JOINT_STATES = 2**62
 
 Seen = tuple[tuple[int, ...], ...]
 _Plan = tuple[int, tuple[tuple[int, int], ...]]
@@ -65,10 +77,7 @@ class FocusMap:
         self, agent: int, sizes: Sequence[int], seen: Sequence[Iterable[int]] | None = None
     ) -> None:
         sizes = _check_sizes(sizes)
-        if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)):
-            raise TypeError(f"agent must be an integer, got {agent!r}")
-        if not 0 <= agent < len(sizes):
-            raise ValueError(f"agent must be in range({len(sizes)}), got {agent}")
+        _check_agent(agent, len(sizes))
         n_own = sizes[agent]
         if seen is None:
             norm: Seen = ((),) * n_own
@@ -288,19 +297,55 @@ class ComponentFocus(StateFocus):
 
 
 def _check_sizes(sizes: Sequence[int]) -> tuple[int, ...]:
-    try:
-        out = tuple(int(x) for x in sizes)
-    except (TypeError, ValueError):
-        raise TypeError(f"sizes must be a sequence of positive integers, got {sizes!r}") from None
-    if (
-        not out
-        or any(x < 1 for x in out)
-        or any(isinstance(x, bool) or not float(x).is_integer() for x in sizes)
-    ):
-        raise ValueError(f"sizes must be a non-empty sequence of positive integers, got {sizes!r}")
-    if math.prod(out) > 2**62:
-        raise ValueError(f"the joint space of sizes {out} is too large for integer keys")
+    """``sizes`` as a tuple of ints, refused unless a non-empty sequence of integers in range.
+
+    A string (``"55"``), a mapping, a set or a scalar is a ``TypeError``; elements that are not
+    integers (floats such as ``2.5`` or ``5.0``, bools) or are below 1, and joint spaces or
+    components beyond :data:`MAX_JOINT_STATES` / :data:`MAX_LOCAL_STATES`, a ``ValueError``.
+    """
+    given: object = sizes  # from the outside: any type at all
+    if isinstance(given, (str, bytes, bytearray)) or not isinstance(given, (Sequence, np.ndarray)):
+        raise TypeError(
+            f"sizes must be a sequence of positive integers (one per component), got "
+            f"{reprlib.repr(sizes)} "
+            f"({type(sizes).__name__})"
+        )
+    if isinstance(given, np.ndarray) and given.ndim != 1:
+        raise TypeError(f"sizes must be one-dimensional, got an array of shape {given.shape}")
+    items: list[Any] = list(given)
+    bad = [
+        x
+        for x in items
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Integral) or x < 1
+    ]
+    if not items or bad:
+        what = f"; {bad[0]!r} is not" if bad else ""
+        raise ValueError(
+            f"sizes must be a non-empty sequence of positive integers{what}, got "
+            f"{reprlib.repr(sizes)}"
+        )
+    out = tuple(int(x) for x in items)
+    if math.prod(out) > MAX_JOINT_STATES:
+        raise ValueError(
+            f"the joint space of sizes {out} is too large for integer keys: "
+            f"{math.prod(out):.3g} joint states, at most 2**62 (MAX_JOINT_STATES)"
+        )
+    big = [(j, x) for j, x in enumerate(out) if x > MAX_LOCAL_STATES]
+    if big:
+        j, x = big[0]
+        raise ValueError(
+            f"sizes[{j}] = {x:,} local states is too large: a focus allows at most "
+            f"{MAX_LOCAL_STATES:,} per component (asf.strategies.component.MAX_LOCAL_STATES, "
+            f"which may be raised if the memory is there)"
+        )
     return out
+
+
+def _check_agent(agent: object, n: int) -> None:
+    if isinstance(agent, (bool, np.bool_)) or not isinstance(agent, numbers.Integral):
+        raise TypeError(f"agent must be an integer, got {agent!r} ({type(agent).__name__})")
+    if not 0 <= int(agent) < n:
+        raise ValueError(f"agent must be in range({n}), got {agent}")
 
 
 def _check_components(comps: Iterable[int], agent: int, n: int, state: int) -> tuple[int, ...]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from asf.stats import Verdict
-from asf.strategies.component import ComponentFocus, FocusMap
+from asf.strategies.component import ComponentFocus, FocusMap, _check_agent, _check_sizes
 
 __all__ = ["FullStateFocus", "OneLeapFocus", "SingleAgentFocus"]
 
@@ -45,10 +45,11 @@ class FullStateFocus(ComponentFocus):
     """
 
     def __init__(self, agent: int, sizes: Sequence[int]) -> None:
-        others = tuple(j for j in range(len(sizes)) if j != agent)
-        super().__init__(
-            agent, sizes, [others] * int(sizes[agent]) if 0 <= agent < len(sizes) else None
-        )
+        # Checked before the per-state list is built: bad sizes must not allocate.
+        checked = _check_sizes(sizes)
+        _check_agent(agent, len(checked))
+        others = tuple(j for j in range(len(checked)) if j != agent)
+        super().__init__(agent, checked, [others] * checked[agent])
 
     @property
     def exhausted(self) -> bool:

@@ -276,21 +276,22 @@ def test_rotation_of_four_is_not_a_collision() -> None:
 
 
 def test_walls_edges_and_other_goals_block() -> None:
+    # Agent 0 is not boxed in (it goes round by the west): an unreachable goal is refused.
     env = _env(
         """
-        0#a
-        b..
-        .1.
+        .0#a
+        .b..
+        ..1.
         """
     )
     env.reset()
-    assert env.step([N, S]) == ((0, 7), [-1.0, -1.0], [False, False])  # off the grid
-    assert env.step([E, W]) == ((0, 6), [-1.0, -1.0], [False, False])  # wall; free
+    assert env.step([N, S]) == ((1, 10), [-1.0, -1.0], [False, False])  # off the grid
+    assert env.step([E, W]) == ((1, 9), [-1.0, -1.0], [False, False])  # wall; free
     env.reset()
-    assert env.step([S, STAY])[0] == (0, 7)  # agent 1's goal is closed to agent 0
+    assert env.step([S, STAY])[0] == (1, 10)  # agent 1's goal is closed to agent 0
     open_env = GridWorld(env.layout, block_other_goals=False)
     open_env.reset()
-    assert open_env.step([S, STAY])[0] == (3, 7)
+    assert open_env.step([S, STAY])[0] == (5, 10)
 
 
 def test_goal_finishes_and_finished_agents_stay() -> None:
