@@ -41,6 +41,9 @@ from asf.experiments.methods import (
 )
 from asf.experiments.output import Output, OutputError, OutputLockedError, check_out
 from asf.experiments.parallel import (
+    MAX_RUNS,
+    MAX_STEPS,
+    MAX_TRIALS,
     STORAGES,
     RunsInterrupted,
     RunSpec,
@@ -89,11 +92,6 @@ def _one_line(text: object) -> str:
 
 #: Largest integer any option takes (the machine's 64-bit range).
 MAX_INT = 2**63 - 1
-#: Largest --runs and --trials: every run and every trial is a record held in memory.
-MAX_RUNS = 1_000_000
-MAX_TRIALS = 1_000_000
-#: Largest --max-steps and --greedy-cap.
-MAX_STEPS = 1_000_000_000
 #: Default --budget: the most joint steps a command may plan, runs × (trials × max-steps +
 #: greedy-cap) summed over its configurations (at ~5 µs a step, about 14 hours on one core).
 BUDGET = 10_000_000_000
@@ -644,15 +642,6 @@ def _workers(args: argparse.Namespace) -> int:
 
 def _check_budget(args: argparse.Namespace, specs: Sequence[RunSpec]) -> None:
     """Refuse a plan larger than --budget joint steps, before anything runs."""
-    for s in specs:  # the same limits as the options, for values from an experiment file
-        for what, value, limit in (
-            ("runs", s.n_runs, MAX_RUNS),
-            ("trials", s.n_trials, MAX_TRIALS),
-            ("max_steps", s.max_steps, MAX_STEPS),
-            ("greedy_cap", s.greedy_cap, MAX_STEPS),
-        ):
-            if value > limit:
-                raise UsageError(f"{what} must be at most {limit:,}, got {value:,}")
     steps = sum(s.n_runs * (s.n_trials * s.max_steps + s.greedy_cap) for s in specs)
     if steps > args.budget:
         raise UsageError(

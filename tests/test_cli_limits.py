@@ -113,7 +113,7 @@ def test_an_experiment_file_beyond_the_limits(
 ) -> None:
     exp = tmp_path / "exp.toml"
     exp.write_text('trials = 2000000\n[env]\nworld = "b"\n[methods.single]\n')
-    _refused(["run", str(exp)], capsys, "trials must be at most 1,000,000")
+    _refused(["run", str(exp)], capsys, "trials must be an integer <= 1000000")
     exp.write_text('runs = 900000\n[env]\nworld = "b"\n[methods.single]\n')
     _refused(["run", str(exp)], capsys, "--budget")
 
@@ -154,3 +154,12 @@ def test_a_second_writer_of_one_folder_is_refused_naming_the_lock(
         assert "another asf command" in line
         assert not out.exists()
     assert cli.main(_run(out)) == 0
+
+
+def test_the_library_refuses_runs_and_trials_beyond_memory() -> None:
+    from asf.experiments import RunSpec
+
+    with pytest.raises(ValueError, match="runs must be an integer <= 1000000"):
+        RunSpec(world="b", n_runs=10**8)
+    with pytest.raises(ValueError, match="trials must be an integer <= 1000000"):
+        RunSpec(world="b", n_trials=10**12)

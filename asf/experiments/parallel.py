@@ -65,6 +65,12 @@ SEED_DERIVATION = (
     "seed of run r = int(numpy.random.SeedSequence([seed, r]).generate_state(1, numpy.uint64)[0])"
     " >> 11; the run's generator is numpy.random.default_rng(seed of run r)"
 )
+#: Largest runs and trials of a configuration: every run and every trial is a record held in
+#: memory (and run_many plans one job per run).
+MAX_RUNS = 1_000_000
+MAX_TRIALS = 1_000_000
+#: Largest step cap of a trial.
+MAX_STEPS = 1_000_000_000
 #: Largest per-agent joint Q-table (entries) dense storage is allowed to allocate.
 DENSE_LIMIT = 10_000_000
 
@@ -182,11 +188,11 @@ class RunSpec:
     env_kwargs: dict[str, Any] = attrs.field(factory=dict, converter=_dict)
     method: str | Method = attrs.field(default="asf", validator=_check_method)
     params: dict[str, Any] = attrs.field(factory=dict, converter=_dict)
-    n_runs: int = attrs.field(default=25, validator=positive_int("runs"))
-    n_trials: int = attrs.field(default=100, validator=positive_int("trials"))
+    n_runs: int = attrs.field(default=25, validator=positive_int("runs", 1, MAX_RUNS))
+    n_trials: int = attrs.field(default=100, validator=positive_int("trials", 1, MAX_TRIALS))
     seed: int = attrs.field(default=0, validator=positive_int("seed", 0))
-    max_steps: int = attrs.field(default=1000, validator=positive_int("max_steps"))
-    greedy_cap: int = attrs.field(default=100, validator=positive_int("greedy_cap"))
+    max_steps: int = attrs.field(default=1000, validator=positive_int("max_steps", 1, MAX_STEPS))
+    greedy_cap: int = attrs.field(default=100, validator=positive_int("greedy_cap", 1, MAX_STEPS))
     storage: str = attrs.field(default="dense", validator=_check_storage)
     record_signals: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
 
