@@ -764,6 +764,10 @@ def run_many(
         process, even when it is killed with SIGKILL.
     """
     positive_int("workers")(None, None, workers)
+    cpus = available_cpus()
+    if workers > cpus:  # more processes than CPUs only share them, and each costs memory
+        log.warning("%d workers asked for, %d CPUs available: using %d", workers, cpus, cpus)
+        workers = cpus
     jobs = [(i, spec, r, callbacks) for i, spec in enumerate(specs) for r in range(spec.n_runs)]
     got: list[dict[int, RunRecord]] = [{} for _ in specs]
 

@@ -549,3 +549,24 @@ def test_run_many_gives_every_run_its_callbacks_and_the_same_records(
             lines = (tmp_path / f"{spec.method_name}-{rec.run}.csv").read_text().splitlines()
             steps = [int(line.split(",")[2]) for line in lines[1:] if line.split(",")[1] == "1"]
             assert steps == rec.steps_per_trial
+
+
+def test_run_many_uses_no_more_workers_than_cpus(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import asf.experiments.parallel as par
+
+    used: list[int] = []
+    real = par._run_pool
+
+    def spy(n: int, *a: Any, **k: Any) -> Any:
+        used.append(n)
+        return real(n, *a, **k)
+
+    monkeypatch.setattr(par, "_run_pool", spy)
+    monkeypatch.setattr(par, "available_cpus", lambda: 2)
+    spec = RunSpec(world="a", method="single", n_runs=4, n_trials=2)
+    with caplog.at_level("WARNING", logger="asf"):
+        records = run_many([spec], 1000)
+    assert used == [2] and records == run_many([spec], 1)
+    assert "1000 workers asked for, 2 CPUs available" in caplog.text
