@@ -163,3 +163,33 @@ def test_the_library_refuses_runs_and_trials_beyond_memory() -> None:
         RunSpec(world="b", n_runs=10**8)
     with pytest.raises(ValueError, match="trials must be an integer <= 1000000"):
         RunSpec(world="b", n_trials=10**12)
+
+
+def test_two_commands_on_one_out_one_runs_the_other_is_refused(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    lock = tmp_path / ".out.lock"
+    long = [sys.executable, "-m", "asf.cli", "run", "--world", "passage-9x9", "--method",
+            "full", "--runs", "50", "--trials", "300", "--workers", "1", "--out", str(out), "-q"]
+    first = subprocess.Popen(long, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not lock.exists():
+            assert first.poll() is None, first.stderr.read() if first.stderr else ""
+            assert time.monotonic() < deadline, "the first command never took the lock"
+            time.sleep(0.05)
+        second = subprocess.run([*long, "--force"], stdin=subprocess.DEVNULL,
+                                capture_output=True, text=True, timeout=60)
+        assert second.returncode == 2
+        lines = second.stderr.strip().splitlines()
+        assert len(lines) == 1 and ".out.lock" in lines[0] and str(first.pid) in lines[0]
+        assert first.poll() is None  # the first one goes on
+    finally:
+        first.terminate()
+        first.wait(timeout=30)
+    assert first.returncode == 143
+    assert not lock.exists()
