@@ -115,7 +115,7 @@ class Layout:
 
         ``.`` is a free cell, ``#`` an obstacle, a digit ``0``-``9`` the start of agent 0-9 and a
         letter ``a``-``j`` the goal of agent 0-9. Surrounding blank lines and the indentation
-        common to all lines are ignored, as are a leading UTF-8 byte-order mark and the ``\r`` of
+        common to all lines are ignored, as are a leading UTF-8 byte-order mark and the ``\\r`` of
         CRLF (or CR) line ends, so a file reads the same whatever editor wrote it. Agents must be
         numbered ``0 .. n-1``, and every agent's goal must be reachable from its start around the
         obstacles (:meth:`unreachable`; :class:`GridWorld` also checks its own rules). At most
