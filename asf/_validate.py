@@ -9,6 +9,7 @@ from typing import Any
 
 __all__ = [
     "MAX_INT",
+    "as_int",
     "in_closed",
     "in_half_open",
     "in_open",
@@ -95,3 +96,11 @@ def one_of(name: str, options: tuple[Any, ...]) -> Validator:
             raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
 
     return check
+
+
+def as_int(value: Any) -> Any:
+    """An integer of any integral type (numpy's included) as a Python ``int``; anything else,
+    ``bool`` included, unchanged for the validator to judge. A converter for attrs fields."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        return int(value)
+    return value

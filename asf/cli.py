@@ -17,6 +17,7 @@ import contextlib
 import functools
 import json
 import logging
+import os
 import shlex
 import signal
 import sys
@@ -545,7 +546,7 @@ def _stage1(argv: Sequence[str]) -> tuple[str | None, list[Method], Any]:
     experiment = None
     path = known.experiment
     if path is not None:
-        if not path.endswith(".toml") and not Path(path).is_file():
+        if not path.endswith(".toml") and not os.path.isfile(path):  # (never raises)
             if any(u.startswith("-") for u in unknown):
                 raise UsageError(f"unrecognized arguments: {' '.join([*unknown, path])}")
             raise UsageError(f"{path!r} is not an experiment file (EXPERIMENT.toml)")
@@ -557,7 +558,7 @@ def _stage1(argv: Sequence[str]) -> tuple[str | None, list[Method], Any]:
             raise UsageError(_one_line(exc)) from None
         names = [m for m, _p in experiment.methods]
     elif command == "run":
-        names = [known.method] if known.method else []
+        names = [known.method] if known.method is not None else []
     else:
         names = known.methods or ["asf", "region", "agentwise"]
     return command, _methods_named(names), experiment

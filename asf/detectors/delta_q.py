@@ -8,7 +8,7 @@ from collections.abc import Iterable
 
 import attrs
 
-from asf._validate import in_open, positive_int
+from asf._validate import as_int, in_open, positive_int
 from asf.components import param
 from asf.detectors.base import ConvergenceDetector
 from asf.stats import UpdateStats, Verdict
@@ -163,9 +163,15 @@ class DeltaQDetector(ConvergenceDetector):
     [264, 272]
     """
 
-    w: int = param(256, validator=positive_int("w", 2), help="ΔQ detector window w, in ΔQ values")
+    w: int = param(
+        256,
+        converter=as_int,
+        validator=positive_int("w", 2),
+        help="ΔQ detector window w, in ΔQ values",
+    )
     sigma: int = param(
         16,
+        converter=as_int,
         validator=[positive_int("sigma"), _check_sigma],
         help="samples per window σ (w must be divisible by it)",
     )

@@ -19,7 +19,7 @@ from collections.abc import Iterable
 
 import attrs
 
-from asf._validate import in_open, in_open_closed, positive_int
+from asf._validate import as_int, in_open, in_open_closed, positive_int
 from asf.components import param
 from asf.detectors.base import ConvergenceDetector
 from asf.detectors.delta_q import mean_difference
@@ -179,10 +179,14 @@ class PerStateDeltaQDetector(ConvergenceDetector):
     """
 
     w: int = param(
-        128, validator=positive_int("w", 2), help="window in ΔQ values (of one local state)"
+        128,
+        converter=as_int,
+        validator=positive_int("w", 2),
+        help="window in ΔQ values (of one local state)",
     )
     sigma: int = param(
         16,
+        converter=as_int,
         validator=[positive_int("sigma"), _check_sigma],
         help="samples per window (w must be divisible by it)",
     )
