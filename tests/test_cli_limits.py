@@ -193,3 +193,29 @@ def test_two_commands_on_one_out_one_runs_the_other_is_refused(tmp_path: Path) -
         first.wait(timeout=30)
     assert first.returncode == 143
     assert not lock.exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["run", "x" * 300], ("is not an experiment file",)),
+        (["compare", "y" * 300 + ".toml"], ("File name too long",)),
+        (["run", "--world", "b", "--method", ""], ("unknown method ''",)),
+    ],
+)
+def test_inputs_the_fuzz_suite_found(
+    argv: list[str], words: tuple[str, ...], capsys: pytest.CaptureFixture[str]
+) -> None:
+    _refused(argv, capsys, *words)
+
+
+def test_numpy_integers_are_detector_windows() -> None:
+    import numpy as np
+
+    from asf.detectors import DeltaQDetector, PerStateDeltaQDetector
+
+    det = DeltaQDetector(w=np.int64(64), sigma=np.uint8(4))
+    assert (det.w, det.sigma) == (64, 4) and type(det.sigma) is int
+    assert PerStateDeltaQDetector(w=np.int16(32), sigma=np.int8(4)).sigma == 4
+    with pytest.raises(TypeError, match="sigma must be an integer"):
+        DeltaQDetector(sigma=True)
