@@ -101,6 +101,6 @@ def one_of(name: str, options: tuple[Any, ...]) -> Validator:
 def as_int(value: Any) -> Any:
     """An integer of any integral type (numpy's included) as a Python ``int``; anything else,
     ``bool`` included, unchanged for the validator to judge. A converter for attrs fields."""
-    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
-        return int(value)
-    return value
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        return value
+    return int(value)
