@@ -137,7 +137,7 @@ def test_records_do_not_depend_on_the_number_of_workers() -> None:
     one = run_many(specs, workers=1)
     two = run_many(specs, workers=2, on_done=lambda i, recs: done.append(i))
     assert one == two
-    assert done == [0, 1]
+    assert sorted(done) == [0, 1]  # as each finishes: the order is the workers'
     assert [len(x) for x in one] == [3, 2]
     assert [r.seed for r in one[0]] == [run_seed(5, r) for r in range(3)]
 
