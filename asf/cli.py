@@ -31,6 +31,7 @@ from typing import Any, NoReturn
 from asf._files import read_text_capped
 from asf._version import __version__
 from asf.envs import WORLDS, Layout
+from asf.experiments.compare import result_file_name, write_finished
 from asf.experiments.experiment import ExperimentError, experiment_toml, load_experiment
 from asf.experiments.methods import (
     Method,
@@ -737,18 +738,6 @@ def _progress(args: argparse.Namespace, specs: Sequence[RunSpec], desc: str) -> 
     return Progress(total, desc=desc, enabled=False if args.quiet else None)
 
 
-def _write_interrupted(
-    out: Path, specs: Sequence[RunSpec], stop: RunsInterrupted, names: Callable[[RunSpec], str]
-) -> list[Path]:
-    written = []
-    out.mkdir(parents=True, exist_ok=True)
-    for spec, recs in zip(specs, stop.records, strict=True):
-        if recs:
-            res = make_results(spec, recs, partial=len(recs) != spec.n_runs)
-            written.append(write_results(out / names(spec), res))
-    return written
-
-
 def _interrupted(prog: str, written: Sequence[Path], stop: RunsInterrupted) -> int:
     done = sum(len(r) for r in stop.records)
     where = ", ".join(str(p) for p in written) or "nothing"
@@ -814,8 +803,6 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
     one = len(specs) == 1
 
     def file_name(spec: RunSpec) -> str:
-        from asf.experiments.compare import result_file_name
-
         return "results.json" if one else result_file_name(spec.method_name)
 
     first = specs[0]
@@ -830,7 +817,7 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
             with progress:
                 records = _run_many(specs, workers, on_run=lambda _i, _r: progress.update())
         except RunsInterrupted as stop:
-            written = _write_interrupted(o.tmp, specs, stop, file_name)
+            written = write_finished(o.tmp, specs, stop, file_name)
             if written:  # what repeats the whole configuration, the unfinished runs included
                 written.append(write_text_atomic(o.tmp / "experiment.toml", experiment_toml(specs)))
                 final = o.commit()

@@ -1,6 +1,11 @@
 """Runs, trials, methods and the command line's building blocks."""
 
-from asf.experiments.compare import compare_markdown, compare_methods, result_file_name
+from asf.experiments.compare import (
+    compare_markdown,
+    compare_methods,
+    result_file_name,
+    write_finished,
+)
 from asf.experiments.experiment import (
     Experiment,
     ExperimentError,
@@ -94,3 +99,4 @@ __all__ += ["CSV_DTYPES", "export_csv", "load", "load_csv", "runs_table"]
 __all__ += ["ROLES", "class_path", "import_object"]
 __all__ += ["RUN_COLUMNS", "TRIAL_COLUMNS"]
 __all__ += ["Output", "OutputError", "OutputLockedError", "check_out"]
+__all__ += ["write_finished"]

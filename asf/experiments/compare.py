@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +10,7 @@ from asf.experiments.parallel import RunsInterrupted, RunSpec, make_results, run
 from asf.experiments.results import Results, write_results, write_text_atomic
 from asf.experiments.summary import config_stats
 
-__all__ = ["compare_markdown", "compare_methods", "result_file_name"]
+__all__ = ["compare_markdown", "compare_methods", "result_file_name", "write_finished"]
 
 
 def _last_return(res: Results, last: int) -> float | None:
@@ -126,7 +126,7 @@ def compare_methods(
         try:
             records = run_many(list(specs), workers, on_run=on_run)
         except RunsInterrupted as stop:
-            _write_partial(tmp, specs, stop)
+            write_finished(tmp, specs, stop)
             _write_extra(tmp, extra_files or {})
             o.commit()
             raise
@@ -156,12 +156,23 @@ def result_file_name(method: str) -> str:
     return f"results-{safe}.json"
 
 
-def _write_partial(out: Path, specs: Sequence[RunSpec], stop: RunsInterrupted) -> list[Path]:
-    """After an interruption: write the finished runs of each method (partial where not all)."""
+def write_finished(
+    folder: Path,
+    specs: Sequence[RunSpec],
+    stop: RunsInterrupted,
+    file_name: Callable[[RunSpec], str] | None = None,
+) -> list[Path]:
+    """After an interruption: write the finished runs of each spec into ``folder``.
+
+    A spec whose runs did not all finish is written with ``"partial": true``; one with no
+    finished run is not written. ``file_name(spec)`` names the file (default
+    ``results-<method>.json``).
+    """
+    name = file_name or (lambda spec: result_file_name(spec.method_name))
     written = []
-    out.mkdir(parents=True, exist_ok=True)
+    folder.mkdir(parents=True, exist_ok=True)
     for spec, recs in zip(specs, stop.records, strict=True):
         if recs:
             res = make_results(spec, recs, partial=len(recs) != spec.n_runs)
-            written.append(write_results(out / result_file_name(spec.method_name), res))
+            written.append(write_results(folder / name(spec), res))
     return written
