@@ -54,8 +54,9 @@ from asf.experiments.parallel import (
     prepare,
 )
 from asf.experiments.parallel import run_many as _run_many
-from asf.experiments.progress import Progress
+from asf.experiments.progress import Progress, format_duration
 from asf.experiments.results import write_results, write_text_atomic
+from asf.experiments.saved_agents import SaveAgents
 from asf.experiments.summary import check_claims, config_stats
 
 __all__ = ["UsageError", "main"]
@@ -419,7 +420,9 @@ def _parser(
     )
     p.add_argument("--version", action="version", version=f"asf {__version__}")
     sub = p.add_subparsers(
-        dest="command", required=True, metavar="{run,compare,reproduce,methods,export}"
+        dest="command",
+        required=True,
+        metavar="{run,compare,reproduce,sweep,report,methods,export}",
     )
     note = (
         "A method's own parameters are listed with --method NAME --help; asf methods lists "
@@ -448,6 +451,13 @@ def _parser(
         default=None,
         help="store every agent's ΔQ detector signals in the results "
         "(baselines get ASF's detector as an observer; runs are unchanged)",
+    )
+    run.add_argument(
+        "--save-agents",
+        dest="save_agents",
+        action="store_true",
+        help="save every run's agents at the end of the run into DIR/agents/<method>-run<r>.npz "
+        "(read them with asf.load_agents; docs/saved-agents.md)",
     )
     _add_run_options(run, "results/<env>-<method>")
 
@@ -490,6 +500,9 @@ def _parser(
         help="figure formats, among png, svg, pdf (default: png)",
     )
     _add_run_options(rep, "results/reproduce")
+
+    _add_sweep_parser(sub)
+    _add_report_parser(sub)
 
     met = sub.add_parser(
         "methods",
@@ -813,10 +826,15 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
     start = time.perf_counter()
     progress = _progress(args, specs, "asf run")
     with _output(out, args) as o:
+        saver = SaveAgents.for_runs(o.tmp / "agents") if args.save_agents else None
         try:
             with progress:
-                records = _run_many(specs, workers, on_run=lambda _i, _r: progress.update())
+                records = _run_many(
+                    specs, workers, on_run=lambda _i, _r: progress.update(), callbacks=saver
+                )
         except RunsInterrupted as stop:
+            if saver is not None:
+                saver.remove_partial()  # a file a stopped worker was writing
             written = write_finished(o.tmp, specs, stop, file_name)
             if written:  # what repeats the whole configuration, the unfinished runs included
                 written.append(write_text_atomic(o.tmp / "experiment.toml", experiment_toml(specs)))
@@ -833,6 +851,8 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
         except OSError as exc:
             raise UsageError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
         paths = [final / f.name for f in files]
+        if saver is not None:
+            paths.append(final / "agents")
     elapsed = time.perf_counter() - start
     if results[0].layout:
         print(results[0].layout)
@@ -1017,6 +1037,147 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_sweep_parser(sub: Any) -> None:
+    sw = sub.add_parser(
+        "sweep",
+        help="a grid of configurations × runs into a sweep folder (resumable; processes or Ray)",
+        description="Run every configuration of a sweep file (an experiment file whose list "
+        "values are axes: docs/sweeps.md) into DIR/store.sqlite, each run committed as it "
+        "finishes. Prints the plan and a time estimate first. Running the same command again "
+        "resumes: finished runs are kept, unfinished ones run; a changed sweep file adds its "
+        "new configurations. asf report DIR summarises the folder.",
+    )
+    sw.add_argument("sweep", metavar="SWEEP.toml", help="sweep file")
+    sw.add_argument(
+        "--out", metavar="DIR", default=None, help="sweep folder (default: sweeps/<file stem>)"
+    )
+    sw.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="runs at a time (process: worker processes, default 1; ray: default every CPU "
+        "of the cluster)",
+    )
+    sw.add_argument(
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
+        help="where the runs run: local processes (default) or Ray (extra ray)",
+    )
+    sw.add_argument(
+        "--address",
+        metavar="ADDR",
+        default=None,
+        help="the Ray cluster to join (host:port, or auto); default: start a local instance",
+    )
+    sw.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the plan and the estimate; run and write nothing",
+    )
+    sw.add_argument(
+        "--no-calibrate",
+        dest="calibrate",
+        action="store_false",
+        help="no short timing runs for the estimate",
+    )
+    sw.add_argument("-q", "--quiet", action="store_true", help="no plan and no progress line")
+    sw.add_argument("-v", "--verbose", action="store_true", help="log what happens (stderr)")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from asf.experiments.backends import get_backend
+    from asf.experiments.parallel import RunsInterrupted
+    from asf.experiments.store import StoreError
+    from asf.experiments.sweep import SweepError, load_sweep, sweep_text
+    from asf.experiments.sweep_run import Plan, run_sweep
+
+    path = args.sweep
+    if not os.path.isfile(path):
+        what = "does not exist" if not os.path.exists(path) else "is not a file"
+        raise UsageError(f"sweep file {path!r} {what}")
+    try:
+        text = sweep_text(path)
+        sweep = load_sweep(path)
+    except (SweepError, ValueError) as exc:
+        raise UsageError(_one_line(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"cannot read sweep file {path!r}: {exc.strerror or exc}") from None
+    out = (
+        args.out
+        if args.out is not None
+        else os.path.join("sweeps", os.path.splitext(os.path.basename(path))[0])
+    )
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise UsageError(f"--out {out!r} exists and is not a folder")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    workers = args.workers
+    if workers is None and args.backend == "process":
+        workers = 1
+    try:
+        backend = get_backend(args.backend, workers=workers, address=args.address)
+    except (ValueError, ImportError) as exc:
+        raise UsageError(_one_line(exc)) from None
+
+    def show(plan: Plan) -> None:
+        if not args.quiet:
+            print(plan.text(), flush=True)
+
+    try:
+        with backend:
+            outcome = run_sweep(
+                sweep,
+                out,
+                backend=backend,
+                text=text,
+                calibrate=args.calibrate,
+                dry_run=args.dry_run,
+                parallel=workers,
+                on_plan=show,
+                progress=False if args.quiet else None,
+            )
+    except KeyboardInterrupt as stop:  # RunsInterrupted, or a signal before runs began
+        print(
+            f"asf sweep: interrupted; the runs that finished are in {out}; run the same "
+            "command again to resume",
+            file=sys.stderr,
+        )
+        terminated = isinstance(stop, _Terminated) or (
+            isinstance(stop, RunsInterrupted) and stop.signal == signal.SIGTERM
+        )
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+    except (StoreError, SweepError) as exc:
+        raise UsageError(_one_line(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"cannot write sweep folder {out!r}: {exc.strerror or exc}") from None
+    if not args.quiet and not args.dry_run:
+        print(
+            f"{outcome.ran} runs in {format_duration(outcome.seconds)}; "
+            f"{outcome.plan.done + outcome.ran} of {outcome.plan.n_runs} done in {out} "
+            f"(asf report {out})"
+        )
+    return 0
+
+
+def _add_report_parser(sub: Any) -> None:
+    try:
+        from asf.experiments.report import add_report_parser
+    except ImportError:  # pragma: no cover - while the report module is being written
+        return
+    add_report_parser(sub)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from asf.experiments.report import cmd_report
+
+    try:
+        return cmd_report(args)
+    except (ValueError, OSError, ImportError) as exc:
+        raise UsageError(_one_line(exc)) from None
+
+
 class _Terminated(KeyboardInterrupt):
     """SIGTERM, turned into an exception so that every clean-up runs as for Ctrl-C."""
 
@@ -1079,6 +1240,10 @@ def _main(argv: Sequence[str] | None) -> int:
             return _cmd_methods(args)
         if args.command == "export":
             return _cmd_export(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
+        if args.command == "report":
+            return _cmd_report(args)
         return _cmd_reproduce(args, methods, argv[1:])
     except UsageError as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)

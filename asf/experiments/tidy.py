@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import errno
 import importlib
+import json
 import math
 import os
 import statistics
@@ -162,6 +163,19 @@ def _claims_to_be_results(path: Path) -> bool:
 
 def _collect(source: Source | Iterable[Source]) -> list[Results]:
     """Every results of ``source``, in order (a folder's files in order of name)."""
+    return _collect_tagged(source)[0]
+
+
+def _collect_tagged(
+    source: Source | Iterable[Source],
+) -> tuple[list[Results], list[dict[str, Any] | None], list[str]]:
+    """Every results of ``source``; for those of a sweep folder its ``config`` and axes.
+
+    Returns the results, for each either ``None`` (a results file) or ``{"config": hash,
+    axis: value, ...}``, and the axes of every sweep folder met, in order.
+    """
+    from asf.experiments.store import Store, is_sweep_folder
+
     items: list[Source]
     if isinstance(source, (str, os.PathLike, Results)):
         items = [source]
@@ -170,12 +184,25 @@ def _collect(source: Source | Iterable[Source]) -> list[Results]:
         if not items:
             raise ValueError("no results files given (an empty list)")
     out: list[Results] = []
+    tags: list[dict[str, Any] | None] = []
+    axes: list[str] = []
     for item in items:
         if isinstance(item, Results):
             out.append(item)
+            tags.append(None)
             continue
         path = Path(item)
-        if path.is_dir():
+        if path.is_dir() and is_sweep_folder(path):
+            with Store.read(path) as store:
+                store_axes = [a for a in store.axes() if a not in TRIAL_COLUMNS]
+                found_sweep = store.results()
+            if not found_sweep:
+                raise ValueError(f"{path}: a sweep folder with no finished run yet")
+            axes.extend(a for a in store_axes if a not in axes)
+            for stored, cfg in found_sweep:
+                out.append(stored)
+                tags.append({"config": cfg.hash, **{a: cfg.coords.get(a) for a in store_axes}})
+        elif path.is_dir():
             found = [
                 res
                 for p in sorted(path.glob("*.json"))
@@ -184,16 +211,55 @@ def _collect(source: Source | Iterable[Source]) -> list[Results]:
             if not found:
                 raise ValueError(
                     f'{path}: no asf results files in this folder (*.json with "format": '
-                    f'"{FORMAT}")'
+                    f'"{FORMAT}") and no sweep store'
                 )
             out.extend(found)
+            tags.extend([None] * len(found))
         elif path.exists():
             res = _read(path, skip_other=False)
             assert res is not None
             out.append(res)
+            tags.append(None)
         else:
             raise FileNotFoundError(errno.ENOENT, "no such results file or folder", str(path))
+    return out, tags, axes
+
+
+def _sweep_columns(
+    pd: Any,
+    tags: list[dict[str, Any] | None],
+    axes: list[str],
+    counts: list[int],
+) -> dict[str, Any]:
+    """The ``config`` and axis columns (``counts[i]`` rows for results ``i``); {} if no sweep."""
+    if not any(t is not None for t in tags):
+        return {}
+    out: dict[str, Any] = {}
+    for name in ["config", *axes]:
+        values: list[Any] = []
+        for tag, n in zip(tags, counts, strict=True):
+            values.extend([None if tag is None else tag.get(name)] * n)
+        out[name] = _axis_column(pd, values, str if name == "config" else None)
     return out
+
+
+def _axis_column(pd: Any, values: list[Any], dtype: Any) -> Any:
+    """An axis's values: a numeric column if they are all numbers (or missing), else text."""
+    if dtype is None:
+        present = [v for v in values if v is not None]
+        if present and all(isinstance(v, bool) for v in present):
+            dtype = "boolean"
+        elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+            dtype = "Int64"
+        elif present and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in present
+        ):
+            dtype = "float64"
+            values = [float("nan") if v is None else float(v) for v in values]
+        else:
+            dtype = object
+            values = [v if v is None or isinstance(v, str) else json.dumps(v) for v in values]
+    return pd.Series(values, dtype=dtype)
 
 
 def _kind(expansion: Mapping[str, Any]) -> str:
@@ -257,7 +323,7 @@ def load(source: Source | Iterable[Source]) -> DataFrame:
     True
     """
     pd = _pandas()
-    loaded = _collect(source)
+    loaded, tags, axes = _collect_tagged(source)
     n_agents = max(int(res.env["n_agents"]) for res in loaded)
     cols: dict[str, list[Any]] = {c: [] for c in TRIAL_COLUMNS}
     per_agent: list[list[float]] = [[] for _ in range(n_agents)]
@@ -298,6 +364,8 @@ def load(source: Source | Iterable[Source]) -> DataFrame:
     data = {c: _column(pd, cols[c], dtypes[c]) for c in TRIAL_COLUMNS}
     for a, column in enumerate(per_agent):
         data[f"return_{a}"] = _column(pd, column, "float64")
+    counts = [sum(len(run.steps_per_trial) for run in res.runs) for res in loaded]
+    data.update(_sweep_columns(pd, tags, axes, counts))
     return pd.DataFrame(data)
 
 
@@ -338,7 +406,7 @@ def runs_table(source: Source | Iterable[Source]) -> DataFrame:
         As :func:`load`.
     """
     pd = _pandas()
-    loaded = _collect(source)
+    loaded, tags, axes = _collect_tagged(source)
     cols: dict[str, list[Any]] = {c: [] for c in RUN_COLUMNS}
     for res in loaded:
         for run in res.runs:
@@ -374,7 +442,9 @@ def runs_table(source: Source | Iterable[Source]) -> DataFrame:
         "greedy_return": "float64",
         "partial": "bool",
     }
-    return pd.DataFrame({c: _column(pd, cols[c], dtypes[c]) for c in RUN_COLUMNS})
+    data = {c: _column(pd, cols[c], dtypes[c]) for c in RUN_COLUMNS}
+    data.update(_sweep_columns(pd, tags, axes, [len(res.runs) for res in loaded]))
+    return pd.DataFrame(data)
 
 
 # --- CSV -------------------------------------------------------------------------------------
