@@ -48,7 +48,7 @@ def test_lists_are_axes_and_the_grid_is_their_product() -> None:
     )
     # 2 worlds × (4 asf + 1 single) × 2 seeds
     assert len(sweep.specs) == 20
-    assert sweep.axes == ("world", "method", "w", "detector", "seed")
+    assert sweep.axes == ("world", "method", "w", "detector", "base_seed")
     first = sweep.specs[0]
     assert (first.world, first.method_name, first.params, first.seed) == (
         "a",
@@ -62,7 +62,7 @@ def test_lists_are_axes_and_the_grid_is_their_product() -> None:
         "method": "single",
         "w": None,
         "detector": None,
-        "seed": 0,
+        "base_seed": 0,
     }
     assert sweep.n_runs == 40
 
@@ -107,6 +107,40 @@ def tiny_env(width: int = 3) -> Any:
     from asf.envs import GridWorld
 
     return GridWorld("0" + "." * (width - 1) + "\n" + "." * (width - 1) + "a\n")
+
+
+def test_parts_are_a_union_of_sweeps_that_inherit_the_top_level() -> None:
+    sweep = Sweep.from_dict(
+        {
+            "runs": 2,
+            "trials": 4,
+            "methods": {"asf": {"w": [32, 64]}},
+            "part": [
+                {"env": {"world": ["a", "b"]}},
+                {"env": {"world": "c"}, "trials": 6, "methods": {"asf": {"w": 128}}},
+                {"env": {"world": "a"}},  # repeats the first part's a: merged
+            ],
+        }
+    )
+    got = [(s.world, s.params["w"], s.n_trials) for s in sweep.specs]
+    assert got == [("a", 32, 4), ("a", 64, 4), ("b", 32, 4), ("b", 64, 4), ("c", 128, 6)]
+    assert sweep.merged == 2
+    assert sweep.axes == ("world", "w", "trials")
+    assert sweep.coordinates(sweep.specs[0])["trials"] == 4
+
+
+@pytest.mark.parametrize(
+    ("parts", "message"),
+    [
+        ([{"env": {"world": "zz"}}], r"part\[0\]: configuration world='zz'"),
+        ([{}, {"part": []}], r"part\[1\]: a part cannot hold part"),
+        ([], "part: expected a table or an array of tables"),
+    ],
+)
+def test_bad_parts_name_the_part(parts: list[Any], message: str) -> None:
+    doc = {"runs": 1, "env": {"world": "a"}, "methods": {"single": {}}, "part": parts}
+    with pytest.raises(SweepError, match=message):
+        Sweep.from_dict(doc)
 
 
 def test_repeated_configurations_are_merged() -> None:
@@ -348,6 +382,14 @@ def test_load_of_a_sweep_folder_is_the_results_table_plus_config_and_axes(
     ref = load(res)
     mine = df[df["config"] == config_hash(spec)].reset_index(drop=True)
     pd.testing.assert_frame_equal(mine[list(ref.columns)], ref)
+
+
+def test_a_seed_axis_is_a_column_of_its_own(tmp_path: Path) -> None:
+    sweep = Sweep.from_dict(small(seed=[0, 100]))
+    run_sweep(sweep, tmp_path, backend=ProcessBackend(1), calibrate=False)
+    runs = runs_table(tmp_path)
+    assert runs["base_seed"].tolist() == [0, 0, 100, 100]
+    assert runs["seed"].nunique() == 4  # each run's own seed, as in any table
 
 
 def test_an_empty_sweep_folder_says_so(tmp_path: Path) -> None:

@@ -153,3 +153,27 @@ def _alive(pid: int) -> bool:
             return fh.read().split()[2] != "Z"
     except OSError:
         return False
+
+
+def test_the_folder_reads_whole_while_a_sweep_writes_it(sweep_file: Path, tmp_path: Path) -> None:
+    from asf.experiments.store import read_sweep
+    from asf.experiments.tidy import runs_table
+
+    out = tmp_path / "s"
+    child = subprocess.Popen(
+        [*command(sweep_file, out), "--workers", "1", "--no-calibrate", "-q"],
+        stdout=subprocess.DEVNULL,
+    )
+    seen = []
+    try:
+        _wait_until_running(out, child, before=0)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and child.poll() is None and len(set(seen)) < 3:
+            entries = read_sweep(out)  # must never see a run without its trials
+            n = sum(e.results.n_runs for e in entries)
+            assert len(runs_table(out)) >= n
+            seen.append(n)
+    finally:
+        child.kill()
+        child.wait()
+    assert len(set(seen)) >= 3, seen  # read several times while runs were being added

@@ -67,7 +67,9 @@ __all__ = [
     "Store",
     "StoreError",
     "StoreLockedError",
+    "SweepEntry",
     "is_sweep_folder",
+    "read_sweep",
 ]
 
 #: The database's file name in a sweep folder.
@@ -259,7 +261,9 @@ class Store:
         if not path.is_file():
             raise FileNotFoundError(f"{folder}: no sweep store ({STORE_FILE}) in this folder")
         try:
-            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+            conn = sqlite3.connect(
+                f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, isolation_level=None
+            )
             store = cls(conn, path)
             store._check_meta()
         except sqlite3.DatabaseError as exc:
@@ -500,6 +504,10 @@ class Store:
 
     def records(self, key: str) -> list[RunRecord]:
         """The done runs of configuration ``key``, in order of run."""
+        with self.snapshot():
+            return self._records(key)
+
+    def _records(self, key: str) -> list[RunRecord]:
         trials: dict[int, list[tuple[Any, ...]]] = {}
         for row in self._conn.execute(
             "SELECT run, steps, collisions, returns, reached FROM trials WHERE hash = ? "
@@ -527,8 +535,31 @@ class Store:
             out.append(rec)
         return out
 
+    @contextlib.contextmanager
+    def snapshot(self) -> Iterator[None]:
+        """One read transaction: what is read inside sees one state of the store.
+
+        A sweep may commit runs meanwhile; inside, none of them shows half (its run without
+        its trials).
+        """
+        if self._conn.in_transaction:
+            yield
+            return
+        self._conn.execute("BEGIN")
+        try:
+            yield
+        finally:
+            self._conn.execute("COMMIT")
+
     def results(self) -> list[tuple[Results, StoredConfig]]:
-        """Every configuration with a done run as :class:`Results` (partial if runs are missing)."""
+        """Every configuration with a done run as :class:`Results` (partial if runs are missing).
+
+        Read in one :meth:`snapshot`.
+        """
+        with self.snapshot():
+            return self._results()
+
+    def _results(self) -> list[tuple[Results, StoredConfig]]:
         out = []
         for cfg in self.configs():
             records = self.records(cfg.hash)
@@ -561,6 +592,57 @@ class Store:
         ).fetchall()
         trials = self._conn.execute("SELECT * FROM trials ORDER BY hash, run, trial").fetchall()
         return {"runs": runs, "trials": trials}
+
+
+@attrs.frozen
+class SweepEntry:
+    """One configuration of a sweep folder with its finished runs.
+
+    Attributes
+    ----------
+    config : str
+        Its :func:`~asf.experiments.sweep.config_hash`.
+    coords : dict
+        Its value of every name a sweep file gave it (parameters left at their default
+        included when another configuration gave them).
+    results : Results
+        Its done runs, as a results file holds them (``partial`` if runs are missing), with
+        every record's ``expansions`` and, if recorded, ``signals``.
+    """
+
+    config: str
+    coords: dict[str, Any]
+    results: Results
+
+
+def read_sweep(folder: str | os.PathLike[str]) -> list[SweepEntry]:
+    """Every configuration of a sweep folder with a finished run, in the order added.
+
+    Read in one snapshot, so also while a sweep is writing the folder.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``folder`` holds no sweep store.
+    StoreError
+        If the store cannot be read as one.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from asf.experiments.backends import ProcessBackend
+    >>> from asf.experiments.sweep import Sweep
+    >>> from asf.experiments.sweep_run import run_sweep
+    >>> sweep = Sweep.from_dict({"runs": 2, "trials": 3, "env": {"world": "b"},
+    ...                          "methods": {"asf": {"w": [32, 64]}}})
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     _ = run_sweep(sweep, folder, backend=ProcessBackend(1), calibrate=False)
+    ...     entries = read_sweep(folder)
+    >>> [(e.coords["w"], e.results.n_runs) for e in entries]
+    [(32, 2), (64, 2)]
+    """
+    with Store.read(folder) as store:
+        return [SweepEntry(cfg.hash, dict(cfg.coords), res) for res, cfg in store.results()]
 
 
 def _run_seed(spec: RunSpec, run: int) -> int:

@@ -26,6 +26,23 @@ list: a list is an *axis*, and the sweep runs every point of the product of its 
 ``[[env]]`` (an array of tables) is an explicit list of environments in the same way. A value
 that is itself a list (rare) is written as a one-element axis: ``goals = [[[1, 2], [3, 4]]]``.
 
+Configurations that are not one product are written as *parts*: each ``[[part]]`` is a sweep
+document of its own, whose keys replace the top level's (a part's ``[part.env]`` replaces the
+top level's ``[env]``, its ``[part.methods.NAME]`` tables the top level's methods, its run keys
+the top level's); the sweep is the union of its parts::
+
+    runs = 25
+    [methods.asf]
+    w = [128, 256]
+
+    [[part]]
+    env = {world = ["a", "b", "c"]}
+    trials = 100
+
+    [[part]]
+    env = {world = "passage-9x9"}
+    trials = 150
+
 The configurations are the product of the environments, the methods' configurations and the
 run-setting axes. Each is one :class:`~asf.experiments.RunSpec`, identified by
 :func:`config_hash` (which leaves out the number of runs: raising ``runs`` adds runs to the
@@ -174,7 +191,8 @@ class Sweep:
     axes : tuple of str
         The names whose value differs between configurations: ``world`` (or ``layout``,
         ``grid``, ``factory``, a factory's keyword), ``method``, method parameters and run
-        settings (by their file names: ``seed``, ``trials``, ...).
+        settings (by their file names, ``trials``, ``storage``, ...; the base seed ``seed``
+        as ``base_seed``, since a table's ``seed`` column holds each run's own seed).
     merged : int
         Configurations of the file that repeat an earlier one (the same :func:`config_hash`),
         left out of :attr:`specs`.
@@ -194,7 +212,7 @@ class Sweep:
         SweepError
             Naming the field that is wrong, or the first configuration that is not valid.
         """
-        allowed = {*RUN_KEYS, "env", "methods", "asf_version", "description"}
+        allowed = {*RUN_KEYS, "env", "methods", "asf_version", "description", "part"}
         unknown = sorted(set(doc) - allowed)
         if unknown:
             raise SweepError(
@@ -202,45 +220,35 @@ class Sweep:
             )
         if "description" in doc and not isinstance(doc["description"], str):
             raise SweepError("description: expected a string")
-        if "env" not in doc:
-            raise SweepError(f"env: give a table [env] with one of {', '.join(ENV_KEYS)}")
-        envs = _env_points(doc["env"])
-        methods = _method_points(doc.get("methods"))
-        run_keys = {k: doc[k] for k in RUN_KEYS if k in doc}
-        runs = list(_axes_of(run_keys, ""))
-        total = len(envs) * len(methods) * len(runs)
-        if total > MAX_CONFIGURATIONS:
-            raise SweepError(
-                f"the sweep makes {total:,} configurations ({len(envs)} environments × "
-                f"{len(methods)} method configurations × {len(runs)} run settings); at most "
-                f"{MAX_CONFIGURATIONS:,} are allowed"
-            )
+        if "part" in doc:
+            top = {k: v for k, v in doc.items() if k not in ("part", "description")}
+            parts = []
+            for n, raw in enumerate(_entries(doc["part"], "part")):
+                inner = sorted({"part", "description"} & set(raw))
+                if inner:
+                    raise SweepError(f"part[{n}]: a part cannot hold {', '.join(inner)}")
+                parts.append(({**top, **raw}, f"part[{n}]: "))
+        else:
+            parts = [(dict(doc), "")]
         specs: list[RunSpec] = []
         coords: list[dict[str, Any]] = []
         seen: set[str] = set()
         merged = 0
-        checked: dict[tuple[str, str], None] = {}
-        for env in envs:
-            for name, params in methods:
-                for run in runs:
-                    one = {**run, "env": env, "methods": {name: params}}
-                    try:
-                        key = (json.dumps(env, sort_keys=True, default=str), name)
-                        if key not in checked:  # the file's own checks, once per env × method
-                            Experiment.from_dict(one, base=base)
-                            checked[key] = None
-                        exp = _experiment(one, base)
-                        (spec,) = exp.specs()
-                        prepare(spec)  # values a method refuses only when it builds agents
-                    except (ExperimentError, ValueError, TypeError) as exc:
-                        raise SweepError(f"{_describe(env, name, params, run)}: {exc}") from None
-                    h = config_hash(spec)
-                    if h in seen:
-                        merged += 1
-                        continue
-                    seen.add(h)
-                    specs.append(spec)
-                    coords.append(_coordinates(spec, env, params, run))
+        total = 0
+        for part, where in parts:
+            try:
+                found = _expand(part, base, budget=MAX_CONFIGURATIONS - total)
+            except SweepError as exc:
+                raise SweepError(f"{where}{exc}" if where else str(exc)) from None
+            total += len(found)
+            for spec, c in found:
+                h = config_hash(spec)
+                if h in seen:
+                    merged += 1
+                    continue
+                seen.add(h)
+                specs.append(spec)
+                coords.append(c)
         names: list[str] = []
         for c in coords:
             names.extend(k for k in c if k not in names)
@@ -274,6 +282,43 @@ class Sweep:
     def n_runs(self) -> int:
         """Runs of the whole sweep."""
         return sum(s.n_runs for s in self.specs)
+
+
+def _expand(
+    doc: Mapping[str, Any], base: str | os.PathLike[str], budget: int
+) -> list[tuple[RunSpec, dict[str, Any]]]:
+    """Every configuration of one sweep document (no parts), with its given coordinates."""
+    if "env" not in doc:
+        raise SweepError(f"env: give a table [env] with one of {', '.join(ENV_KEYS)}")
+    envs = _env_points(doc["env"])
+    methods = _method_points(doc.get("methods"))
+    run_keys = {k: doc[k] for k in RUN_KEYS if k in doc}
+    runs = list(_axes_of(run_keys, ""))
+    total = len(envs) * len(methods) * len(runs)
+    if total > budget:
+        raise SweepError(
+            f"the sweep makes {total:,} configurations ({len(envs)} environments × "
+            f"{len(methods)} method configurations × {len(runs)} run settings); at most "
+            f"{MAX_CONFIGURATIONS:,} are allowed"
+        )
+    out = []
+    checked: dict[tuple[str, str], None] = {}
+    for env in envs:
+        for name, params in methods:
+            for run in runs:
+                one = {**run, "env": env, "methods": {name: params}}
+                try:
+                    key = (json.dumps(env, sort_keys=True, default=str), name)
+                    if key not in checked:  # the file's own checks, once per env × method
+                        Experiment.from_dict(one, base=base)
+                        checked[key] = None
+                    exp = _experiment(one, base)
+                    (spec,) = exp.specs()
+                    prepare(spec)  # values a method refuses only when it builds agents
+                except (ExperimentError, ValueError, TypeError) as exc:
+                    raise SweepError(f"{_describe(env, name, params, run)}: {exc}") from None
+                out.append((spec, _coordinates(spec, env, params, run)))
+    return out
 
 
 def _experiment(doc: Mapping[str, Any], base: str | os.PathLike[str]) -> Experiment:
@@ -318,7 +363,8 @@ def _coordinates(
     for k in params:
         out[k] = resolved.get(k, params[k])
     for k, v in run.items():
-        out[k] = v
+        # the base seed; a table's ``seed`` column is each run's own seed (run_seed)
+        out["base_seed" if k == "seed" else k] = v
     return out
 
 

@@ -193,7 +193,7 @@ def _collect_tagged(
             continue
         path = Path(item)
         if path.is_dir() and is_sweep_folder(path):
-            with Store.read(path) as store:
+            with Store.read(path) as store, store.snapshot():
                 store_axes = [a for a in store.axes() if a not in TRIAL_COLUMNS]
                 found_sweep = store.results()
             if not found_sweep:
