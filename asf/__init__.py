@@ -18,6 +18,7 @@ from asf.exploration import EpsilonGreedy
 from asf.learners import QLambda, TabularLearner
 from asf.qtable import DenseTable, LazyTable, QTable, Refinement
 from asf.rng import UniformStream
+from asf.saving import AgentFileError, load_agent, load_agents, save_agents
 from asf.stats import UpdateStats, Verdict
 from asf.strategies import (
     ComponentFocus,
@@ -30,6 +31,7 @@ from asf.strategies import (
 
 __all__ = [
     "Agent",
+    "AgentFileError",
     "ComponentFocus",
     "ConvergenceDetector",
     "DeltaQDetector",
@@ -51,6 +53,9 @@ __all__ = [
     "UpdateStats",
     "Verdict",
     "__version__",
+    "load_agent",
+    "load_agents",
+    "save_agents",
 ]
 
 # The library logs through the "asf" logger and prints nothing itself; applications configure it.

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numbers
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import attrs
@@ -153,6 +155,19 @@ class Agent:
                     f"a contracting focus needs a table that can merge rows; "
                     f"{type(self.learner.table).__name__} cannot (use storage='dense')"
                 )
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write this agent into the file ``path`` (:func:`asf.saving.save_agents`); read it back
+        with :func:`asf.load_agent`. Save between trials.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
+        from asf.saving import save_agents  # asf.saving imports this module
+
+        return save_agents(path, [self])
 
     def start_trial(
         self, trial: int, joint: JointState, stream: UniformStream, learn: bool = True

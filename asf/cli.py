@@ -1053,11 +1053,11 @@ def _add_sweep_parser(sub: Any) -> None:
     )
     sw.add_argument(
         "--workers",
-        type=int,
+        type=_int_type("workers", 1),
         default=None,
         metavar="N",
-        help="runs at a time (process: worker processes, default 1; ray: default every CPU "
-        "of the cluster)",
+        help="runs at a time (process: worker processes, default the CPUs available, here "
+        f"{available_cpus()}; ray: default every CPU of the instance or cluster)",
     )
     sw.add_argument(
         "--backend",
@@ -1111,11 +1111,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     if os.path.exists(out) and not os.path.isdir(out):
         raise UsageError(f"--out {out!r} exists and is not a folder")
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {args.workers}")
     workers = args.workers
     if workers is None and args.backend == "process":
-        workers = 1
+        workers = available_cpus()
     try:
         backend = get_backend(args.backend, workers=workers, address=args.address)
     except (ValueError, ImportError) as exc:

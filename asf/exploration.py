@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import attrs
 
+from asf._plain import as_float, fields
 from asf._validate import in_closed, one_of
 from asf.components import BuildContext, param
 from asf.rng import UniformStream
@@ -68,6 +69,20 @@ class EpsilonGreedy:
         if trial < 1:
             raise ValueError(f"trial must be >= 1, got {trial}")
         self.epsilon = self.epsilon0 / trial if self.schedule == "paper" else self.epsilon0
+
+    def state_dict(self) -> dict[str, Any]:
+        """The current ε, for saved agents (:mod:`asf.saving`); subclasses with more state
+        extend it."""
+        return {"epsilon": self.epsilon}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s ``state`` (``ValueError``/``TypeError`` if it does not
+        fit)."""
+        st = fields(state, type(self).__name__, ("epsilon",))
+        eps = as_float(st["epsilon"], "epsilon")
+        if not 0.0 <= eps <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {eps}")
+        self.epsilon = eps
 
     def select(self, values: Sequence[float], stream: UniformStream) -> tuple[int, bool]:
         """Choose an action for a row of Q-values.

@@ -41,11 +41,11 @@ from asf.experiments.report import (
     heatmap_figure,
     interval_figure,
     line_figure,
-    write_report,
     report_markdown,
     run_metrics,
     summarize_runs,
     wilson_interval,
+    write_report,
 )
 from asf.experiments.results import ResultsFormatError
 

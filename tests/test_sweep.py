@@ -442,7 +442,7 @@ def test_asf_sweep_default_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     ("args", "message"),
     [
         (["missing.toml"], "sweep file 'missing.toml' does not exist"),
-        (["grid.toml", "--workers", "0"], "--workers must be at least 1"),
+        (["grid.toml", "--workers", "0"], "--workers"),
         (["grid.toml", "--address", "x:1"], "an address is for the ray backend"),
         (["bad.toml"], "bad.toml"),
         (["grid.toml", "--out", "grid.toml"], "exists and is not a folder"),
@@ -458,7 +458,11 @@ def test_asf_sweep_bad_input_is_one_line_and_exit_2(
     monkeypatch.chdir(tmp_path)
     write(tmp_path, GRID)
     write(tmp_path, '[env]\nworld = "a"\n[methods.asf]\nw = [1, 0]\n', "bad.toml")
-    assert main(["sweep", *args]) == 2
+    try:
+        code = main(["sweep", *args])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err
     assert message in err
     assert err.count("\n") == 1

@@ -7,7 +7,10 @@ otherwise. It knows nothing of focus strategies, tables or environments.
 Override
 --------
 :meth:`~asf.detectors.ConvergenceDetector.observe` and
-:meth:`~asf.detectors.ConvergenceDetector.reset`.
+:meth:`~asf.detectors.ConvergenceDetector.reset`; for saved agents (:mod:`asf.saving`), also
+:meth:`~asf.detectors.ConvergenceDetector.state_dict` and
+:meth:`~asf.detectors.ConvergenceDetector.load_state_dict` when the detector keeps windows or
+statistics.
 
 Invariants a subclass must keep
 -------------------------------
@@ -21,6 +24,7 @@ Invariants a subclass must keep
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
 from typing import Any
 
 from asf.components import BuildContext
@@ -54,3 +58,24 @@ class ConvergenceDetector(abc.ABC):
     @abc.abstractmethod
     def reset(self) -> None:
         """Forget everything observed so far."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """What the detector has observed, as plain data, for saved agents (:mod:`asf.saving`).
+
+        Plain data: dicts with string keys, lists, strings, numbers, booleans and ``None``.
+        Its parameters are saved apart; this is the rest (windows, running statistics).
+        Default: ``{}``, right for a detector without memory.
+        """
+        return {}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s ``state`` into a detector just built by ``from_context``.
+
+        Raise ``ValueError`` or ``TypeError`` if ``state`` is not what :meth:`state_dict` gives.
+        Default: accepts ``{}`` only.
+        """
+        if state:
+            raise ValueError(
+                f"{type(self).__name__} does not define load_state_dict, but the saved state "
+                f"has {', '.join(sorted(map(str, state)))}"
+            )

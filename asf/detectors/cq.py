@@ -49,6 +49,8 @@ from typing import Any
 
 import attrs
 
+from asf._plain import as_float, as_floats, as_ints, as_list, fields
+from asf._plain import as_int as _int
 from asf._special import betainc
 from asf._validate import in_open, positive_int
 from asf.components import BuildContext, param
@@ -120,6 +122,13 @@ class RewardReference(ConvergenceDetector):
     def reset(self) -> None:
         self._sums = {}
 
+    def state_dict(self) -> dict[str, Any]:
+        """:meth:`to_dict` (saved agents, :mod:`asf.saving`)."""
+        return self.to_dict()
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self._sums = _reference_sums(state)
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data: ``{"pairs": [[state, action, n, sum, sum_of_squares], ...]}``."""
         return {"pairs": [[s, a, *self._sums[(s, a)]] for s, a in self.pairs()]}
@@ -142,6 +151,34 @@ class RewardReference(ConvergenceDetector):
         for s, a, r in samples:
             ref.add(s, a, r)
         return ref
+
+
+def _reference_sums(data: Mapping[str, Any]) -> dict[Pair, list[float]]:
+    """The sums of a saved :meth:`RewardReference.to_dict`, checked."""
+    st = fields(data, "RewardReference", ("pairs",))
+    out: dict[Pair, list[float]] = {}
+    for i, row in enumerate(as_list(st["pairs"], "pairs")):
+        s, a, n, total, sq = as_list(row, f"pairs[{i}]", 5)
+        pair = (_int(s, "state"), _int(a, "action"))
+        count = as_float(n, "count", finite=True)
+        if count < 1 or pair in out:
+            raise ValueError(f"reference pair {pair} has count {count} or appears twice")
+        out[pair] = [count, as_float(total, "sum"), as_float(sq, "sum of squares")]
+    return out
+
+
+def _pairs(rows: object, what: str, width: int) -> list[tuple[Pair, list[Any]]]:
+    """``[[state, action, *rest], ...]`` as ``((state, action), rest)``, pairs unique."""
+    out = []
+    seen = set()
+    for i, row in enumerate(as_list(rows, what)):
+        s, a, *rest = as_list(row, f"{what}[{i}]", width)
+        pair = (_int(s, f"{what}[{i}] state"), _int(a, f"{what}[{i}] action"))
+        if pair in seen:
+            raise ValueError(f"{what}: pair {pair} appears twice")
+        seen.add(pair)
+        out.append((pair, rest))
+    return out
 
 
 def _variance(n: float, s: float, q: float) -> float:
@@ -325,6 +362,47 @@ class CQDetector(ConvergenceDetector):
     def n_ignored(self) -> int:
         """Updates that carried no transition since the last reset."""
         return self._counts[1]
+
+    def state_dict(self) -> dict[str, Any]:
+        """The reference (if any), the reference cache, the windows, the first-phase sums, the
+        rejections and the counters, as plain data (saved agents, :mod:`asf.saving`)."""
+        return {
+            "reference": None if self.reference is None else self.reference.to_dict(),
+            "ref": [[*p, *v] for p, v in self._ref.items()],
+            "windows": [[*p, list(w), *sums] for p, (w, sums) in self._windows.items()],
+            "phase": [[*p, *v] for p, v in self._phase.items()],
+            "flagged": [[*p, *v] for p, v in self.flagged.items()],
+            "counts": list(self._counts),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        keys = ("reference", "ref", "windows", "phase", "flagged", "counts")
+        st = fields(state, "CQDetector", keys)
+        ref = st["reference"]
+        reference = None
+        if ref is not None:
+            reference = RewardReference()
+            reference._sums = _reference_sums(ref)
+        cache = {}
+        for p, (n, mean, var) in _pairs(st["ref"], "ref", 5):
+            cache[p] = (_int(n, "ref count"), as_float(mean, "ref mean"), as_float(var, "var"))
+        windows = {}
+        for p, (w, s1, s2) in _pairs(st["windows"], "windows", 5):
+            rewards = as_floats(w, "window", max_length=self.window)
+            windows[p] = (deque(rewards), [as_float(s1, "sum"), as_float(s2, "sum")])
+        phase = {}
+        for p, rest in _pairs(st["phase"], "phase", 5):
+            phase[p] = [as_float(x, "phase sum") for x in rest]
+        flagged = {}
+        for p, (t, pv) in _pairs(st["flagged"], "flagged", 4):
+            flagged[p] = (as_float(t, "t"), as_float(pv, "p"))
+        counts = as_ints(st["counts"], "counts", 2)
+        self.reference = reference
+        self._ref = cache
+        self._windows = windows
+        self._phase = phase
+        self.flagged = flagged
+        self._counts = counts
 
     def observe(self, stats: UpdateStats) -> Verdict | None:
         key = stats.key

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import attrs
 
+from asf._plain import as_bool, as_float, as_floats, as_list, fields
+from asf._plain import as_int as _int
 from asf._validate import as_int, in_open, positive_int
 from asf.components import param
 from asf.detectors.base import ConvergenceDetector
@@ -233,6 +236,50 @@ class DeltaQDetector(ConvergenceDetector):
         self._armed = False
         self._held = 0
         self.samples = []
+
+    def state_dict(self) -> dict[str, Any]:
+        """The window, the window means, the counters and running extremes, and the recorded
+        samples, as plain data (saved agents, :mod:`asf.saving`)."""
+        return {
+            "window": list(self._window),
+            "means": list(self._means),
+            "count": self._count,
+            "next_sample": self._next_sample,
+            "max_mean": self._max_mean,
+            "max_diff": self._max_diff,
+            "min_mean": self._min_mean,
+            "armed": self._armed,
+            "held": self._held,
+            "samples": [[x.index, x.mean, x.diff, x.fired] for x in self.samples],
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        keys = ("window", "means", "count", "next_sample", "max_mean", "max_diff", "min_mean")
+        st = fields(state, type(self).__name__, (*keys, "armed", "held", "samples"))
+        window = as_floats(st["window"], "window", max_length=self.w)
+        means = as_floats(st["means"], "means", max_length=self.sigma + 1)
+        samples = []
+        for i, row in enumerate(as_list(st["samples"], "samples")):
+            index, mean, diff, fired = as_list(row, f"samples[{i}]", 4)
+            samples.append(
+                DeltaQSample(
+                    _int(index, "index"),
+                    as_float(mean, "mean"),
+                    as_float(diff, "diff"),
+                    as_bool(fired, "fired"),
+                )
+            )
+        self.reset()
+        self._window.extend(window)
+        self._means.extend(means)
+        self._count = _int(st["count"], "count")
+        self._next_sample = _int(st["next_sample"], "next_sample")
+        self._max_mean = as_float(st["max_mean"], "max_mean")
+        self._max_diff = as_float(st["max_diff"], "max_diff")
+        self._min_mean = as_float(st["min_mean"], "min_mean")
+        self._armed = as_bool(st["armed"], "armed")
+        self._held = _int(st["held"], "held")
+        self.samples = samples
 
     def observe(self, stats: UpdateStats) -> Verdict | None:
         n = stats[1]

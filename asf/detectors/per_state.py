@@ -15,10 +15,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import attrs
 
+from asf._plain import as_bool, as_float, as_floats, as_list, fields
+from asf._plain import as_int as _int
 from asf._validate import as_int, in_open, in_open_closed, positive_int
 from asf.components import param
 from asf.detectors.base import ConvergenceDetector
@@ -250,6 +253,68 @@ class PerStateDeltaQDetector(ConvergenceDetector):
             return
         for s in states:
             self._tracks.pop(s, None)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Every state's analysis, the observation count and the recorded samples, as plain
+        data (saved agents, :mod:`asf.saving`)."""
+        return {
+            "count": self._count,
+            "tracks": [
+                [
+                    s,
+                    {
+                        "window": list(t.window),
+                        "signed": list(t.signed),
+                        "means": list(t.means),
+                        "count": t.count,
+                        "next_sample": t.next_sample,
+                        "max_mean": t.max_mean,
+                        "max_diff": t.max_diff,
+                    },
+                ]
+                for s, t in self._tracks.items()
+            ],
+            "samples": [
+                [x.step, x.state, x.index, x.mean, x.diff, x.drift, x.fired] for x in self.samples
+            ],
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        st = fields(state, type(self).__name__, ("count", "tracks", "samples"))
+        tracks: dict[int | None, _Track] = {}
+        keys = ("window", "signed", "means", "count", "next_sample", "max_mean", "max_diff")
+        for i, item in enumerate(as_list(st["tracks"], "tracks")):
+            s, rec = as_list(item, f"tracks[{i}]", 2)
+            state_id = None if s is None else _int(s, f"tracks[{i}] state")
+            if state_id in tracks:
+                raise ValueError(f"tracks[{i}]: state {state_id} appears twice")
+            r = fields(rec, f"tracks[{i}]", keys)
+            t = _Track(self.w, self.sigma)
+            t.window.extend(as_floats(r["window"], "window", max_length=self.w))
+            t.signed.extend(as_floats(r["signed"], "signed", max_length=self.w))
+            t.means.extend(as_floats(r["means"], "means", max_length=self.sigma + 1))
+            t.count = _int(r["count"], "count")
+            t.next_sample = _int(r["next_sample"], "next_sample")
+            t.max_mean = as_float(r["max_mean"], "max_mean")
+            t.max_diff = as_float(r["max_diff"], "max_diff")
+            tracks[state_id] = t
+        samples = []
+        for i, row in enumerate(as_list(st["samples"], "samples")):
+            step, s, index, mean, diff, drift, fired = as_list(row, f"samples[{i}]", 7)
+            samples.append(
+                PerStateSample(
+                    _int(step, "step"),
+                    None if s is None else _int(s, "state"),
+                    _int(index, "index"),
+                    as_float(mean, "mean"),
+                    as_float(diff, "diff"),
+                    as_float(drift, "drift"),
+                    as_bool(fired, "fired"),
+                )
+            )
+        self._tracks = tracks
+        self._count = _int(st["count"], "count")
+        self.samples = samples
 
     def observe(self, stats: UpdateStats) -> Verdict | None:
         self._count += 1

@@ -105,11 +105,11 @@ __all__ = [
     "heatmap_figure",
     "interval_figure",
     "line_figure",
-    "write_report",
     "report_markdown",
     "run_metrics",
     "summarize_runs",
     "wilson_interval",
+    "write_report",
 ]
 
 #: The metrics of a report, in the order of its columns.

@@ -8,7 +8,8 @@ hands back :class:`~asf.stats.UpdateStats`.
 Override
 --------
 ``n_actions`` (attribute), :meth:`values`, :meth:`start_trial`, :meth:`update`, :meth:`refine`, and
-the ``table`` attribute.
+the ``table`` attribute; for saved agents (:mod:`asf.saving`), :meth:`state_dict` and
+:meth:`load_state_dict` when the learner keeps more than its table or holds references into it.
 
 Invariants a subclass must keep
 -------------------------------
@@ -28,7 +29,7 @@ Invariants a subclass must keep
 from __future__ import annotations
 
 import abc
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from asf.components import BuildContext
@@ -111,3 +112,31 @@ class TabularLearner(abc.ABC):
         (``visits``) to weight the merge.
         """
         raise NotImplementedError(f"{type(self).__name__} does not support contraction")
+
+    def state_dict(self) -> dict[str, Any]:
+        """What the learner keeps besides its table, as plain data, for saved agents.
+
+        Plain data: dicts with string keys, lists, strings, numbers, booleans and ``None``.
+        The table is saved apart (:mod:`asf.saving`), and per-trial memory (traces) is not
+        saved: agents are saved between trials. Default: ``{}``.
+        """
+        return {}
+
+    def load_state_dict(self, state: Mapping[str, Any], table: QTable) -> None:
+        """Restore ``state`` (from :meth:`state_dict`) and the saved ``table`` into a learner just
+        built by ``from_context``.
+
+        Raise ``ValueError`` or ``TypeError`` if they do not fit. Default: accepts ``state == {}``
+        and sets :attr:`table`; a learner that keeps references into its table (as
+        :class:`~asf.learners.QLambda` keeps its rows) overrides it.
+        """
+        if state:
+            raise ValueError(
+                f"{type(self).__name__} does not define load_state_dict, but the saved state "
+                f"has {', '.join(sorted(map(str, state)))}"
+            )
+        if table.n_actions != self.n_actions:
+            raise ValueError(
+                f"the saved table has {table.n_actions} actions, the learner {self.n_actions}"
+            )
+        self.table = table

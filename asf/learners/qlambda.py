@@ -4,16 +4,25 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import attrs
 import numpy as np
 
+from asf._plain import as_ints, as_list, fields
 from asf._validate import in_closed, in_half_open, in_open_closed, one_of
 from asf.components import BuildContext, param
 from asf.learners.base import TabularLearner
-from asf.qtable import QTable, Refinement, Storage, check_dense_size, make_table
+from asf.qtable import (
+    DenseTable,
+    LazyTable,
+    QTable,
+    Refinement,
+    Storage,
+    check_dense_size,
+    make_table,
+)
 from asf.stats import UpdateStats
 
 __all__ = ["QLambda"]
@@ -209,6 +218,35 @@ class QLambda(TabularLearner):
             for a, c in enumerate(counts):
                 acc[a] += c
         self.visits = merged
+
+    def state_dict(self) -> dict[str, Any]:
+        """The visit counts (``count_visits``): ``{"visits": [[key, count, ...], ...]}``."""
+        return {"visits": [[k, *counts] for k, counts in self.visits.items()]}
+
+    def load_state_dict(self, state: Mapping[str, Any], table: QTable) -> None:
+        """Take the saved ``table`` (of this learner's storage) and visit counts."""
+        st = fields(state, "QLambda", ("visits",))
+        expected = DenseTable if self.storage == "dense" else LazyTable
+        if not isinstance(table, expected) or table.n_actions != self.n_actions:
+            raise ValueError(
+                f"QLambda(storage={self.storage!r}, n_actions={self.n_actions}) cannot take a "
+                f"{type(table).__name__} of {table.n_actions} actions"
+            )
+        visits: dict[int, list[int]] = {}
+        for i, row in enumerate(as_list(st["visits"], "visits")):
+            what = f"visits[{i}]"
+            key, *counts = as_ints(row, what, self.n_actions + 1)
+            if key >= table.n_keys or key in visits:
+                raise ValueError(f"{what}: key {key} is out of range or repeated")
+            visits[key] = counts
+        if visits and not self.count_visits:
+            raise ValueError("visit counts saved for a learner that does not count them")
+        self.table = table
+        self._rows = table.rows
+        self.n_keys = table.n_keys
+        self.visits = visits
+        self._traces.clear()
+        self._trial_step[0] = 0
 
     def update(
         self,

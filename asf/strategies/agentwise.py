@@ -52,11 +52,12 @@ Without observations the focus falls back to the lowest-numbered other agent:
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import attrs
 
+from asf._plain import as_int, as_list, fields
 from asf._validate import in_closed, in_open_closed, one_of, positive_int
 from asf.components import param
 from asf.stats import UpdateStats, Verdict
@@ -329,6 +330,38 @@ class AgentwiseFocus(ComponentFocus):
     def exhausted(self) -> bool:
         full = len(self.sizes) - 1
         return all(len(c) == full for c in self.map.seen)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The map, the relevance statistics (with their ``window``, ``control_time`` and
+        ``min_df``), the pending decline and the recent decisions, as plain data."""
+        out = super().state_dict()
+        out["relevance"] = self.relevance.state_dict()
+        out["declined_at"] = self._declined_at
+        out["why"] = dict(self._why)
+        # the scores of a decision are keyed by agent: [agent, score] pairs in plain data
+        out["decisions"] = [
+            {**d, "scores": [[j, v] for j, v in d["scores"].items()]} for d in self.decisions
+        ]
+        return out
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        keys = ("seen", "relevance", "declined_at", "why", "decisions")
+        st = fields(state, "AgentwiseFocus", keys)
+        super().load_state_dict({"seen": st["seen"]})
+        self.relevance.load_state_dict(st["relevance"])
+        self._declined_at = as_int(st["declined_at"], "declined_at", -1)
+        if not isinstance(st["why"], dict):
+            raise TypeError("why must be an object")
+        self._why = dict(st["why"])
+        decisions: deque[dict[str, Any]] = deque(maxlen=100)
+        for i, d in enumerate(as_list(st["decisions"], "decisions", max_length=100)):
+            dec = fields(d, f"decision {i}", ("step", "states", "choice", "agent", "scores"))
+            scores = {}
+            for pair in as_list(dec["scores"], f"decision {i} scores"):
+                j, score = as_list(pair, f"decision {i} scores", 2)
+                scores[as_int(j, f"decision {i} agent")] = score
+            decisions.append({**dec, "scores": scores})
+        self.decisions = decisions
 
     def describe(self) -> dict[str, object]:
         out = super().describe()

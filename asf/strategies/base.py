@@ -10,7 +10,10 @@ Override
 :meth:`~asf.strategies.StateFocus.expand`, and :meth:`~asf.strategies.StateFocus.local_state`.
 Most strategies are easier to write on top of
 :class:`asf.strategies.ComponentFocus`, which implements all four from a single decision: which
-other state components to look at in which local states.
+other state components to look at in which local states. A focus with state of its own (what
+it expanded to) also overrides :meth:`~asf.strategies.StateFocus.state_dict` and
+:meth:`~asf.strategies.StateFocus.load_state_dict`, so that saved agents keep it
+(:mod:`asf.saving`).
 
 Invariants a subclass must keep
 -------------------------------
@@ -121,3 +124,25 @@ class StateFocus(abc.ABC):
     def describe(self) -> dict[str, object]:
         """Plain-data account of the current focus (for results files)."""
         return {"type": type(self).__name__, "n_keys": self.n_keys}
+
+    def state_dict(self) -> dict[str, Any]:
+        """What the focus learned, as plain data, for saved agents (:mod:`asf.saving`).
+
+        Plain data: dicts with string keys, lists, strings, numbers, booleans and ``None``.
+        Only what ``from_context`` with the same parameters does not rebuild: a focus that
+        expands saves what it expanded to. Default: ``{}`` (nothing changes);
+        :class:`~asf.strategies.ComponentFocus` saves its map.
+        """
+        return {}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s ``state`` into a focus just built by ``from_context``.
+
+        Raise ``ValueError`` or ``TypeError`` if ``state`` is not what :meth:`state_dict` gives.
+        Default: accepts ``{}`` only.
+        """
+        if state:
+            raise ValueError(
+                f"{type(self).__name__} does not define load_state_dict, but the saved state "
+                f"has {', '.join(sorted(map(str, state)))}"
+            )

@@ -23,12 +23,13 @@ import bisect
 import math
 import numbers
 import reprlib
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from asf._plain import as_ints, as_list, fields
 from asf.qtable import Refinement
 from asf.stats import Verdict
 from asf.strategies.base import JointState, StateFocus
@@ -282,6 +283,15 @@ class ComponentFocus(StateFocus):
         self._set_map(new_map)
         return refinement
 
+    def state_dict(self) -> dict[str, Any]:
+        """The current map: ``{"seen": [components seen in own local state s, for every s]}``."""
+        return {"seen": [list(c) for c in self.map.seen]}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Switch to the saved map (``ValueError``/``TypeError`` if it does not fit)."""
+        st = fields(state, type(self).__name__, ("seen",))
+        self._set_map(_map_from_state(self.agent, self.sizes, st["seen"]))
+
     def others(self) -> tuple[int, ...]:
         """Every component but the agent's own."""
         return tuple(j for j in range(len(self.sizes)) if j != self.agent)
@@ -294,6 +304,15 @@ class ComponentFocus(StateFocus):
             "expanded_states": len(expanded),
             "components": sorted({j for c in self.map.seen for j in c}),
         }
+
+
+def _map_from_state(agent: int, sizes: Sequence[int], seen: object) -> FocusMap:
+    """The :class:`FocusMap` of a saved ``seen`` list (checked: lists of component indices)."""
+    n = len(sizes)
+    rows = as_list(seen, "seen", sizes[agent])
+    return FocusMap(
+        agent, sizes, [as_ints(c, f"seen[{s}]", None, 0, n - 1, n) for s, c in enumerate(rows)]
+    )
 
 
 def _check_sizes(sizes: Sequence[int]) -> tuple[int, ...]:

@@ -9,12 +9,12 @@ there.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import attrs
 
+from asf._plain import as_int, fields, resolve_class
 from asf._validate import positive_int
 from asf.components import BuildContext, param
 from asf.qtable import QTable, Refinement
@@ -94,9 +94,13 @@ class ContractingFocus(StateFocus):
         """Wrap the focus ``inner`` (a :class:`ComponentFocus` class, or its ``"module:Name"``),
         built from the same context with its own defaults."""
         if isinstance(inner, str):
-            module, _, name = inner.partition(":")
-            inner = getattr(importlib.import_module(module), name)
-        built = inner.from_context(ctx)  # type: ignore[union-attr]
+            # checked before anything of it is called: the name may come from a saved file
+            inner = resolve_class(inner, ComponentFocus, "inner")
+        if not (isinstance(inner, type) and issubclass(inner, ComponentFocus)):
+            raise TypeError(f"inner must be a ComponentFocus subclass, got {inner!r}")
+        built = inner.from_context(ctx)
+        if not isinstance(built, ComponentFocus):
+            raise TypeError(f"{inner.__name__}.from_context gave a {type(built).__name__}")
         return cls(built, **params)
 
     def __init__(
@@ -183,3 +187,33 @@ class ContractingFocus(StateFocus):
         out = dict(self.inner.describe())
         out["type"] = f"ContractingFocus({out['type']})"
         return out
+
+    def build_params(self) -> dict[str, Any]:
+        """The keywords of :meth:`from_context` that rebuild this focus (:mod:`asf.saving`): the
+        wrapped class's ``"module:Name"`` and the parameters."""
+        inner = type(self.inner)
+        return {
+            "inner": f"{inner.__module__}:{inner.__qualname__}",
+            "min_visits": self.min_visits,
+            "min_children": self.min_children,
+            "every": self.every,
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        """The wrapped focus's state and the number of contraction checks so far."""
+        inner = type(self.inner)
+        return {
+            "inner": f"{inner.__module__}:{inner.__qualname__}",
+            "inner_state": self.inner.state_dict(),
+            "calls": self._calls,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        st = fields(state, "ContractingFocus", ("inner", "inner_state", "calls"))
+        inner = type(self.inner)
+        if st["inner"] != f"{inner.__module__}:{inner.__qualname__}":
+            raise ValueError(
+                f"the saved focus wraps {st['inner']!r}, the rebuilt one {inner.__qualname__}"
+            )
+        self.inner.load_state_dict(st["inner_state"])
+        self._calls = as_int(st["calls"], "calls")

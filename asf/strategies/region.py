@@ -14,11 +14,12 @@ cells within a number of moves.
 from __future__ import annotations
 
 import numbers
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Literal
 
 import attrs
 
+from asf._plain import as_ints, as_list, fields
 from asf._validate import one_of, positive_int
 from asf.components import BuildContext, param
 from asf.envs.gridworld import GridWorld, Layout
@@ -200,6 +201,54 @@ class RegionFocus(ComponentFocus):
         out = super().describe()
         out["region"] = sorted(self.region)
         return out
+
+    def state_dict(self) -> dict[str, Any]:
+        """The map, the components added, and the neighbourhood as a table (``neighbours(s)``
+        for every own local state ``s``, or ``None``): a saved focus needs no environment."""
+        out = super().state_dict()
+        n_own = self.sizes[self.agent]
+        nb = self.neighbours
+        out["components"] = list(self.components)
+        out["neighbours"] = (
+            None if nb is None else [sorted(int(t) for t in nb(s)) for s in range(n_own)]
+        )
+        return out
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        st = fields(state, "RegionFocus", ("seen", "components", "neighbours"))
+        super().load_state_dict({"seen": st["seen"]})
+        others = self.others()
+        comps = tuple(as_ints(st["components"], "components", max_length=len(others)))
+        if not comps or sorted(set(comps)) != list(comps) or not set(comps) <= set(others):
+            raise ValueError(f"components must be sorted other components {list(others)}")
+        n_own = self.sizes[self.agent]
+        table = st["neighbours"]
+        if table is not None:
+            rows = as_list(table, "neighbours", n_own)
+            self.neighbours = _NeighbourTable(
+                tuple(
+                    tuple(as_ints(r, f"neighbours[{s}]", None, 0, n_own - 1))
+                    for s, r in enumerate(rows)
+                )
+            )
+        else:
+            self.neighbours = None
+        self.components = comps
+        self._comps = frozenset(comps)
+
+
+class _NeighbourTable:
+    """``neighbours(state)`` read from a saved table."""
+
+    __slots__ = ("cells",)
+
+    def __init__(self, cells: tuple[tuple[int, ...], ...]) -> None:
+        self.cells = cells
+
+    def __call__(self, state: int) -> tuple[int, ...]:
+        if not 0 <= state < len(self.cells):
+            raise ValueError(f"state must be in range({len(self.cells)}), got {state!r}")
+        return self.cells[state]
 
 
 def _is_index(x: object) -> bool:

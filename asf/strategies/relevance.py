@@ -80,10 +80,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import attrs
 
+from asf._plain import as_float, as_floats, as_int, as_ints, as_list, fields
 from asf._special import betainc
 from asf._validate import positive_int
 
@@ -228,11 +230,72 @@ class GroupedStats:
         self._g = [[0] * n_own for _ in range(n_j)]
         self._recent: deque[tuple[int, Sequence[int], float]] = deque()
         self.count = 0
+        self._link()
+
+    def _link(self) -> None:
         # what the per-update loop needs per other agent, looked up once
         self._parts = tuple(
             (j, self.sizes[j], self._groups[idx], self._ssb[idx], self._g[idx])
             for idx, j in enumerate(self.others)
         )
+
+    def state_dict(self) -> dict[str, Any]:
+        """Every running sum, as plain data (saved agents, :mod:`asf.saving`)."""
+        return {
+            "window": self.window,
+            "count": self.count,
+            "cells": [[c, *rec] for c, rec in self._cells.items()],
+            "groups": [[[g, *rec] for g, rec in groups.items()] for groups in self._groups],
+            "n": list(self._n),
+            "k": list(self._k),
+            "sst": list(self._sst),
+            "ssb": [list(x) for x in self._ssb],
+            "g": [list(x) for x in self._g],
+            "recent": [[c, list(joint), x] for c, joint, x in self._recent],
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s ``state`` (``ValueError``/``TypeError`` if it does not
+        fit this agent and these sizes)."""
+        keys = ("window", "count", "cells", "groups", "n", "k", "sst", "ssb", "g", "recent")
+        st = fields(state, "GroupedStats", keys)
+        window = st["window"]
+        if window is not None:
+            window = as_int(window, "window", 2)
+        n_own = self.sizes[self.agent]
+        n_j = len(self.others)
+        self.window = window
+        self.reset()
+
+        def sums(rows: object, what: str) -> dict[int, list[float]]:
+            out: dict[int, list[float]] = {}
+            for i, row in enumerate(as_list(rows, what)):
+                cell, n, t = as_list(row, f"{what}[{i}]", 3)
+                count = as_float(n, f"{what}[{i}]", finite=True)
+                if count < 1:
+                    raise ValueError(f"{what}[{i}]: a count below 1")
+                out[as_int(cell, f"{what}[{i}]", 0, 2**200)] = [count, as_float(t, f"{what}[{i}]")]
+            return out
+
+        self._cells = sums(st["cells"], "cells")
+        self._groups = [
+            sums(g, f"groups[{i}]") for i, g in enumerate(as_list(st["groups"], "groups", n_j))
+        ]
+        self._n = as_ints(st["n"], "n", n_own)
+        self._k = as_ints(st["k"], "k", n_own)
+        self._sst = as_floats(st["sst"], "sst", n_own)
+        self._ssb = [as_floats(x, "ssb", n_own) for x in as_list(st["ssb"], "ssb", n_j)]
+        self._g = [as_ints(x, "g", n_own) for x in as_list(st["g"], "g", n_j)]
+        n_comp = len(self.sizes)
+        recent = as_list(st["recent"], "recent", max_length=window)
+        for i, item in enumerate(recent):
+            cell, joint, x = as_list(item, f"recent[{i}]", 3)
+            js = tuple(as_ints(joint, f"recent[{i}]", n_comp))
+            if any(v >= size for v, size in zip(js, self.sizes, strict=True)):
+                raise ValueError(f"recent[{i}]: joint state {js} outside sizes {self.sizes}")
+            self._recent.append((as_int(cell, f"recent[{i}]", 0, 2**200), js, as_float(x, "x")))
+        self.count = as_int(st["count"], "count")
+        self._link()
 
     def add(self, cell: int, joint: Sequence[int], value: float) -> None:
         """Record ``value`` for an update in ``cell`` made from joint state ``joint``.
@@ -437,6 +500,26 @@ class RelevanceMeasure:
         """Updates currently counted in own local ``states`` (``None``: all)."""
         return self.overall.n_samples(states)
 
+    def state_dict(self) -> dict[str, Any]:
+        """Both analyses' running sums and the settings, as plain data (:mod:`asf.saving`)."""
+        return {
+            "min_df": self.min_df,
+            "overall": self.overall.state_dict(),
+            "same_step": None if self.same_step is None else self.same_step.state_dict(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s ``state`` (its settings included)."""
+        st = fields(state, "RelevanceMeasure", ("min_df", "overall", "same_step"))
+        self.min_df = as_int(st["min_df"], "min_df", 1)
+        agent, sizes = self.overall.agent, self.overall.sizes
+        self.overall.load_state_dict(st["overall"])
+        if st["same_step"] is None:
+            self.same_step = None
+        else:
+            self.same_step = GroupedStats(agent, sizes, window=self.overall.window)
+            self.same_step.load_state_dict(st["same_step"])
+
     def scores(self, states: Iterable[int] | None = None) -> dict[int, Relevance]:
         """:class:`Relevance` of every other agent over own local ``states`` (``None``: all)."""
         chosen = None if states is None else list(states)
@@ -476,4 +559,3 @@ def f_sf(f: float, d1: float, d2: float) -> float:
     if math.isinf(f):
         return 0.0
     return betainc(d2 / 2.0, d1 / 2.0, d2 / (d2 + d1 * f))
-
