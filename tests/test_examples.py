@@ -95,3 +95,14 @@ def test_cli_methods_lists_the_user_method(capsys: pytest.CaptureFixture[str]) -
     assert main(["methods", PATH]) == 0
     text = capsys.readouterr().out
     assert "examples.passage_focus:PassageFocus" in text and "--radius 1" in text
+
+
+def test_the_sweep_example_of_the_docs() -> None:
+    from asf.experiments.sweep import load_sweep
+
+    sweep = load_sweep(ROOT / "examples" / "window.toml")
+    # docs/sweeps.md: 3 worlds × (2 rules × 3 windows + single) = 21 configurations, 525 runs
+    assert len(sweep.specs) == 21
+    assert sweep.n_runs == 525
+    assert sweep.axes == ("world", "method", "detector", "w")
+    assert {s.method_name for s in sweep.specs} == {"asf", "single"}
