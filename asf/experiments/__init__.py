@@ -1,5 +1,15 @@
 """Runs, trials, methods and the command line's building blocks."""
 
+from asf.experiments.backends import (
+    BACKENDS,
+    Backend,
+    Done,
+    Job,
+    ProcessBackend,
+    RayBackend,
+    execute,
+    get_backend,
+)
 from asf.experiments.compare import (
     compare_markdown,
     compare_methods,
@@ -49,6 +59,20 @@ from asf.experiments.plots import (
     save_figure,
 )
 from asf.experiments.progress import Progress, format_duration
+from asf.experiments.report import (
+    METRICS,
+    Report,
+    ReportFigure,
+    bootstrap_ci,
+    heatmap_figure,
+    interval_figure,
+    line_figure,
+    report_markdown,
+    run_metrics,
+    summarize_runs,
+    wilson_interval,
+    write_report,
+)
 from asf.experiments.reproduce import Reproduction, reproduce_paper, reproduce_specs
 from asf.experiments.results import (
     FORMAT,
@@ -62,6 +86,17 @@ from asf.experiments.results import (
     write_results,
 )
 from asf.experiments.runner import Callback, CSVLogger, RunResult, TrialRecord, run_trials
+from asf.experiments.saved_agents import RunAgentsSaver, SaveAgents, agents_file_name
+from asf.experiments.store import (
+    STORE_FILE,
+    STORE_VERSION,
+    Store,
+    StoreError,
+    StoreLockedError,
+    SweepEntry,
+    is_sweep_folder,
+    read_sweep,
+)
 from asf.experiments.summary import (
     Check,
     Claim,
@@ -70,6 +105,14 @@ from asf.experiments.summary import (
     config_stats,
     summary_markdown,
 )
+from asf.experiments.sweep import (
+    MAX_CONFIGURATIONS,
+    Sweep,
+    SweepError,
+    config_hash,
+    load_sweep,
+)
+from asf.experiments.sweep_run import Plan, SweepOutcome, plan_sweep, run_sweep
 from asf.experiments.tidy import (
     CSV_DTYPES,
     RUN_COLUMNS,
@@ -100,3 +143,13 @@ __all__ += ["ROLES", "class_path", "import_object"]
 __all__ += ["RUN_COLUMNS", "TRIAL_COLUMNS"]
 __all__ += ["Output", "OutputError", "OutputLockedError", "check_out"]
 __all__ += ["write_finished"]
+__all__ += ["RunAgentsSaver", "SaveAgents", "agents_file_name"]
+__all__ += ["Store", "StoreError", "StoreLockedError", "SweepEntry", "is_sweep_folder"]
+__all__ += ["Sweep", "SweepError", "config_hash", "load_sweep", "read_sweep"]
+__all__ += ["Plan", "SweepOutcome", "plan_sweep", "run_sweep"]
+__all__ += ["MAX_CONFIGURATIONS", "STORE_FILE", "STORE_VERSION"]
+__all__ += ["METRICS", "Report", "ReportFigure", "bootstrap_ci", "heatmap_figure"]
+__all__ += ["interval_figure", "line_figure", "report_markdown", "run_metrics"]
+__all__ += ["summarize_runs", "wilson_interval", "write_report"]
+__all__ += ["BACKENDS", "Backend", "Done", "Job", "ProcessBackend", "RayBackend", "execute"]
+__all__ += ["get_backend"]

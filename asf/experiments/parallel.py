@@ -27,7 +27,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import FrameType
-from typing import Any, get_args
+from typing import Any, TypeVar, get_args
 
 import attrs
 import numpy as np
@@ -694,24 +694,30 @@ def _signals_deferred() -> Iterator[_Pending]:
             _restore(saved_signum, previous)
 
 
+_Job = TypeVar("_Job")
+_Out = TypeVar("_Out")
+
+
 def _run_pool(
     n: int,
-    jobs: Sequence[tuple[int, RunSpec, int, CallbackFactory | None]],
-    collect: Callable[[int, RunRecord], None],
+    jobs: Sequence[_Job],
+    collect: Callable[[_Out], None],
+    task: Callable[[_Job], _Out],
 ) -> None:
-    """The jobs on a pool of ``n`` workers, ``collect(i, record)`` for each as it finishes.
+    """``task(job)`` for every job on a pool of ``n`` workers, ``collect(out)`` as each finishes.
 
-    On any exception (Ctrl-C, SIGTERM, a failing run or callback) the workers are stopped at once
-    (``Pool.terminate``) before it propagates. The workers ignore SIGINT and die with this
-    process, even when it is SIGKILLed (:func:`_die_with_parent`).
+    ``task`` must pickle (a module-level function). On any exception (Ctrl-C, SIGTERM, a failing
+    task or ``collect``) the workers are stopped at once (``Pool.terminate``) before it
+    propagates. The workers ignore SIGINT and die with this process, even when it is SIGKILLed
+    (:func:`_die_with_parent`).
     """
     ctx = multiprocessing.get_context()
     with _signals_deferred() as pending:
         pool = ctx.Pool(n, initializer=_worker_init, initargs=(os.getpid(),))
     try:
         pending.deliver()  # a signal that came while the pool started acts now
-        for i, rec in pool.imap_unordered(_task, jobs, chunksize=1):
-            collect(i, rec)
+        for out in pool.imap_unordered(task, jobs, chunksize=1):
+            collect(out)
     except BaseException:
         with _signals_deferred():  # another Ctrl-C must not leave the workers half-stopped
             pool.terminate()
@@ -719,6 +725,23 @@ def _run_pool(
         raise
     pool.close()
     pool.join()
+
+
+def _cap_workers(workers: int) -> int:
+    """``workers``, validated, and at most the CPUs available (with a warning when cut)."""
+    positive_int("workers")(None, None, workers)
+    cpus = available_cpus()
+    if workers > cpus:  # more processes than CPUs only share them, and each costs memory
+        log.warning("%d workers asked for, %d CPUs available: using %d", workers, cpus, cpus)
+        return cpus
+    return workers
+
+
+def _interrupt_signal(exc: KeyboardInterrupt) -> signal.Signals:
+    """The signal a ``KeyboardInterrupt`` caught around runs stands for."""
+    if isinstance(exc, RunsInterrupted):
+        return exc.signal
+    return signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
 
 
 def run_many(
@@ -763,11 +786,7 @@ def run_many(
         handler is back when it returns or raises). Worker processes never outlive the calling
         process, even when it is killed with SIGKILL.
     """
-    positive_int("workers")(None, None, workers)
-    cpus = available_cpus()
-    if workers > cpus:  # more processes than CPUs only share them, and each costs memory
-        log.warning("%d workers asked for, %d CPUs available: using %d", workers, cpus, cpus)
-        workers = cpus
+    workers = _cap_workers(workers)
     jobs = [(i, spec, r, callbacks) for i, spec in enumerate(specs) for r in range(spec.n_runs)]
     got: list[dict[int, RunRecord]] = [{} for _ in specs]
 
@@ -789,12 +808,9 @@ def run_many(
                 for job in jobs:
                     collect(*_task(job))
             else:
-                _run_pool(min(workers, len(jobs)), jobs, collect)
+                _run_pool(min(workers, len(jobs)), jobs, lambda out: collect(*out), _task)
     except KeyboardInterrupt as exc:
-        if isinstance(exc, RunsInterrupted):
-            sig = exc.signal
-        else:
-            sig = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
+        sig = _interrupt_signal(exc)
         done = ordered()
         complete = [len(d) == s.n_runs for d, s in zip(done, specs, strict=True)]
         log.info("interrupted (%s): %d runs had finished", sig.name, sum(len(d) for d in done))
