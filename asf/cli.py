@@ -579,16 +579,12 @@ def _stage1(argv: Sequence[str]) -> tuple[str | None, list[Method], Any]:
 
 
 def _formats(text: str) -> list[str]:
-    from asf.experiments.plots import FORMATS
+    from asf.experiments.plots import parse_formats
 
-    fmts = [f.strip().lower() for f in text.split(",") if f.strip()]
-    bad = [f for f in fmts if f not in FORMATS]
-    if not fmts or bad:
-        raise UsageError(
-            f"--format: unknown format {', '.join(bad) or repr(text)}; allowed: "
-            f"{', '.join(FORMATS)} (comma-separated)"
-        )
-    return list(dict.fromkeys(fmts))
+    try:
+        return parse_formats(text)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 #: Largest layout file read (a 1000 × 1000 grid is about 1 MB).

@@ -56,6 +56,32 @@ __all__ = [
 
 #: The formats :func:`save_figure` and the ``path`` of the figure functions write.
 FORMATS = ("png", "svg", "pdf")
+
+
+def parse_formats(given: str | Sequence[str]) -> list[str]:
+    """Figure formats from command-line text: ``"png,pdf"`` or ``["png", "svg,pdf"]``.
+
+    Returns them lower-cased, in order, each once.
+
+    Raises
+    ------
+    ValueError
+        Naming the unknown formats and :data:`FORMATS`, or saying that none was given.
+
+    Examples
+    --------
+    >>> parse_formats(["PNG", "svg,png"])
+    ['png', 'svg']
+    """
+    texts = [given] if isinstance(given, str) else list(given)
+    fmts = [f.strip().lower() for text in texts for f in text.split(",") if f.strip()]
+    bad = [f for f in fmts if f not in FORMATS]
+    if not fmts or bad:
+        raise ValueError(
+            f"--format: unknown format {', '.join(bad) or repr(' '.join(texts))}; allowed: "
+            f"{', '.join(FORMATS)} (comma-separated)"
+        )
+    return list(dict.fromkeys(fmts))
 #: Resolution of the PNG files (and of anything rasterised in the others), dots per inch.
 DPI = 200
 #: Metadata left out of the files so that they depend on the figure only (not on the date or

@@ -115,16 +115,9 @@ def add_report_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _formats(given: Sequence[str]) -> list[str]:
-    from asf.experiments.plots import FORMATS
+    from asf.experiments.plots import parse_formats
 
-    fmts = [f.strip().lower() for text in given for f in text.split(",") if f.strip()]
-    bad = [f for f in fmts if f not in FORMATS]
-    if not fmts or bad:
-        raise ValueError(
-            f"--format: unknown format {', '.join(bad) or repr(' '.join(given))}; allowed: "
-            f"{', '.join(FORMATS)}"
-        )
-    return list(dict.fromkeys(fmts))
+    return parse_formats(given)
 
 
 def _one_line(text: object) -> str:
