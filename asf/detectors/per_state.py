@@ -130,10 +130,10 @@ class PerStateDeltaQDetector(ConvergenceDetector):
     update whose eligibility trace reaches it (about ten steps back at the paper's λ and γ), so a
     state on an agent's path collects hundreds of values in the first trials and states off the
     path only a few: rarely visited states are simply never judged. Measured on 13 worlds
-    (``benchmarks/region``, ``docs/strategies.md``): with ``w = 64`` the test also fires at
-    stretches of mixed-sign learning in worlds without any conflict (13-18 of 25 runs on four of
+    (``studies/region``, ``docs/strategies.md``): with ``w = 64`` the test also fires at
+    stretches of mixed-sign learning in worlds without any conflict (13-20 of 25 runs on four of
     six such worlds); ``w = 128`` (the first decision after ``2w + m = 264`` values of the state)
-    fires in 0-2 of 25 runs there and still finds the conflicts, at trials 16-34 on one-passage
+    fires in 0-1 of 25 runs there and still finds the conflicts, at trials 17-39 on one-passage
     worlds from 5x5 to 13x13; larger windows expand later and learn more slowly. Unlike the global
     window, this one does not have to grow with the world: a path state's values come at about
     the same rate in a small and in a large world.

@@ -50,7 +50,7 @@ trial), so such an agent "explains" them in the overall analysis without having 
 with them. Inside a cell of one step, a clock agent's state is constant and explains nothing,
 while an agent that really interferes still does, through the trials in which it was elsewhere.
 On the research world of ``docs/agentwise.md`` the overall analysis alone lets the far agent in in
-6-7 runs of 25, the combination in at most 1 (``benchmarks/agentwise``).
+6 runs of 25, the combination in 1 (``studies/agentwise``).
 
 Why the reward and not the TD error
 -----------------------------------
