@@ -474,3 +474,28 @@ def test_asf_sweep_on_a_locked_folder(tmp_path: Path, capsys: pytest.CaptureFixt
     with Store.open(tmp_path / "out"):
         assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     assert "another asf sweep is writing" in capsys.readouterr().err
+
+
+def test_the_estimate_says_what_it_rests_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import asf.experiments.sweep_run as sr
+
+    doc = small(runs=2, trials=30, methods={"asf": {"w": [32, 64]}})
+    whole = run_sweep(Sweep.from_dict(doc), tmp_path / "a", backend=ProcessBackend(1), dry_run=True)
+    assert whole.plan.estimate is not None and whole.plan.estimate > 0
+    assert whole.plan.estimate_basis == "from a calibration run of each kind of configuration"
+    assert not (tmp_path / "a").exists()
+    monkeypatch.setattr(sr, "CALIBRATION_RUN_BUDGET", 0.0)  # every calibration run cut short
+    cut = run_sweep(Sweep.from_dict(doc), tmp_path / "b", backend=ProcessBackend(1), dry_run=True)
+    assert "1 of 1 cut short" in cut.plan.estimate_basis
+    run_sweep(Sweep.from_dict(doc), tmp_path / "c", backend=ProcessBackend(1), calibrate=False)
+    more = run_sweep(
+        Sweep.from_dict({**doc, "runs": 4}),
+        tmp_path / "c",
+        backend=ProcessBackend(1),
+        calibrate=False,
+    )
+    assert more.plan.estimate_basis == "from the runs already done"
+    assert more.plan.estimate is not None and more.plan.todo == 4
+    assert "estimate: ~" in more.plan.text()

@@ -36,6 +36,7 @@ from asf.experiments.backends import Backend, Done, Job
 from asf.experiments.parallel import RunSpec, run_one
 from asf.experiments.progress import Progress, format_duration
 from asf.experiments.results import write_text_atomic
+from asf.experiments.runner import Callback, TrialRecord
 from asf.experiments.store import Store, is_sweep_folder
 from asf.experiments.sweep import Sweep, config_hash, describe_axes
 
@@ -43,8 +44,8 @@ __all__ = ["Plan", "SweepOutcome", "plan_sweep", "run_sweep"]
 
 log = logging.getLogger(__name__)
 
-#: Learning trials of a calibration run (at most the sweep's own).
-CALIBRATION_TRIALS = 5
+#: Seconds a calibration run of one kind of configuration may take before it is cut short.
+CALIBRATION_RUN_BUDGET = 1.0
 #: Seconds after which calibration stops trying further kinds of configuration.
 CALIBRATION_BUDGET = 3.0
 
@@ -125,9 +126,43 @@ def _kind(spec: RunSpec) -> str:
     return json.dumps([spec.env_config(), spec.method_name], sort_keys=True, default=str)
 
 
-def _calibrate(specs: list[RunSpec], budget: float) -> dict[str, float]:
-    """Seconds per learning trial of each kind of configuration (environment × method)."""
+class _CutShort(Exception):
+    """Raised by :class:`_Budget` to end a calibration run."""
+
+
+class _Budget(Callback):
+    """Ends a run (raising :class:`_CutShort`) once it has taken ``seconds``."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+        self.trials = 0
+        self.start = time.perf_counter()
+
+    def on_trial_end(self, record: TrialRecord) -> None:
+        self.trials += 1
+        if time.perf_counter() - self.start > self.seconds:
+            raise _CutShort
+
+
+@attrs.frozen
+class _Calibration:
+    """Seconds per learning trial of each kind of configuration, and how many were run whole."""
+
+    rates: dict[str, float]
+    whole: int
+    cut: int
+
+
+def _calibrate(specs: list[RunSpec], budget: float) -> _Calibration:
+    """Time run 0 of one configuration of each kind (environment × method).
+
+    A run is timed whole if it takes at most :data:`CALIBRATION_RUN_BUDGET`; a longer one is
+    cut short after that and its early trials, the longest (the agents still explore), stand
+    for all of them, so its estimate is high. Kinds are tried until ``budget`` seconds are
+    spent.
+    """
     rates: dict[str, float] = {}
+    whole = cut = 0
     start = time.perf_counter()
     for spec in specs:
         kind = _kind(spec)
@@ -135,12 +170,23 @@ def _calibrate(specs: list[RunSpec], budget: float) -> dict[str, float]:
             continue
         if time.perf_counter() - start > budget:
             break
-        k = min(spec.n_trials, CALIBRATION_TRIALS)
-        short = attrs.evolve(spec, n_runs=1, n_trials=k)
-        t0 = time.perf_counter()
-        run_one(short, 0)
-        rates[kind] = (time.perf_counter() - t0) / k
-    return rates
+        timer = _Budget(CALIBRATION_RUN_BUDGET)
+        try:
+            run_one(attrs.evolve(spec, n_runs=1), 0, callbacks=[timer])
+            whole += 1
+        except _CutShort:
+            cut += 1
+        rates[kind] = (time.perf_counter() - timer.start) / max(1, timer.trials)
+    return _Calibration(rates, whole, cut)
+
+
+def _basis(cal: _Calibration) -> str:
+    if not cal.cut:
+        return "from a calibration run of each kind of configuration"
+    return (
+        f"from calibration runs, {cal.cut} of {cal.whole + cal.cut} cut short after "
+        f"{CALIBRATION_RUN_BUDGET:g} s: early trials are the longest, so likely less"
+    )
 
 
 def plan_sweep(
@@ -174,10 +220,10 @@ def plan_sweep(
                 )
         missing = [by_key[h] for h in todo_per if h not in per_run]
         rates = {k: statistics.median(v) for k, v in kinds_done.items()}
+        cal = _Calibration({}, 0, 0)
         if calibrate and any(_kind(s) not in rates for s in missing):
-            rates.update(
-                _calibrate([s for s in missing if _kind(s) not in rates], CALIBRATION_BUDGET)
-            )
+            cal = _calibrate([s for s in missing if _kind(s) not in rates], CALIBRATION_BUDGET)
+            rates.update(cal.rates)
         for s in missing:
             rate = rates.get(_kind(s))
             if rate is None and rates:
@@ -187,11 +233,10 @@ def plan_sweep(
         if len(per_run) == len(todo_per):
             total = sum(per_run[h] * n for h, n in todo_per.items())
             estimate = total / max(1, min(parallel, len(pending)))
-            if missing:
-                basis = (
-                    f"from {CALIBRATION_TRIALS}-trial calibration runs; early trials are the "
-                    "longest, so likely less"
-                )
+            if missing and (cal.whole or cal.cut):
+                basis = _basis(cal)
+            elif missing:
+                basis = "partly from the runs already done of other configurations"
             else:
                 basis = "from the runs already done"
     return Plan(
@@ -311,14 +356,13 @@ def _dry_plan(
     estimate = None
     basis = ""
     if calibrate and todo_specs:
-        rates = _calibrate([s for s, _ in todo_specs], CALIBRATION_BUDGET)
+        cal = _calibrate([s for s, _ in todo_specs], CALIBRATION_BUDGET)
+        rates = cal.rates
         if rates:
             fallback = statistics.median(rates.values())
             total = sum(rates.get(_kind(s), fallback) * s.n_trials * n for s, n in todo_specs)
             estimate = total / max(1, min(parallel, todo))
-            basis = (
-                f"from {CALIBRATION_TRIALS}-trial calibration runs; early trials are the longest"
-            )
+            basis = _basis(cal)
     return Plan(
         folder=root,
         n_configs=len(sweep.specs),
