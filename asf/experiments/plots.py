@@ -82,6 +82,8 @@ def parse_formats(given: str | Sequence[str]) -> list[str]:
             f"{', '.join(FORMATS)} (comma-separated)"
         )
     return list(dict.fromkeys(fmts))
+
+
 #: Resolution of the PNG files (and of anything rasterised in the others), dots per inch.
 DPI = 200
 #: Metadata left out of the files so that they depend on the figure only (not on the date or
