@@ -30,7 +30,7 @@ from typing import Any, NoReturn
 
 from asf._files import read_text_capped
 from asf._version import __version__
-from asf.envs import WORLDS, Layout
+from asf.envs import RULE_PRESETS, WORLD_NAMES, Layout, WorldFileError, read_world_file
 from asf.experiments.compare import result_file_name, write_finished
 from asf.experiments.experiment import ExperimentError, experiment_toml, load_experiment
 from asf.experiments.methods import (
@@ -358,14 +358,29 @@ def _add_world_options(p: argparse.ArgumentParser, *, required: bool = False) ->
     where.add_argument(
         "--world",
         metavar="NAME",
-        choices=sorted(WORLDS),
-        help="a named world: a, b, c are the paper's Figure 2; all: " + ", ".join(sorted(WORLDS)),
+        choices=sorted(WORLD_NAMES),
+        help="a named world: a, b, c are the paper's Figure 2; isr, tunnel2goal, cmu, "
+        "tunnel2goal-3 the CQ-learning mazes (with the cq rules); all: "
+        + ", ".join(sorted(WORLD_NAMES)),
     )
     where.add_argument(
         "--layout",
         metavar="FILE",
         help="an ASCII layout file: '.' free, '#' obstacle, digits 0-9 agents' "
         "starts, letters a-j their goals",
+    )
+    where.add_argument(
+        "--world-file",
+        metavar="FILE",
+        help="a world file (TOML): grid, agents' starts and goals, thin walls, rules "
+        "(docs/environments.md)",
+    )
+    p.add_argument(
+        "--rules",
+        metavar="PRESET",
+        choices=sorted(RULE_PRESETS),
+        help="a rule preset in place of the grid world's own rules: "
+        + ", ".join(sorted(RULE_PRESETS)),
     )
     where.add_argument(
         "--env",
@@ -679,15 +694,33 @@ def _where(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
     """The environment arguments of a RunSpec and a short name."""
     if args.env_args and args.env is None:
         raise UsageError("--env-arg is an argument of --env's factory; give --env too")
+    rules = getattr(args, "rules", None)
+    if rules is not None and args.env is not None:
+        raise UsageError("--rules applies to grid worlds, not to --env's environment")
+    extra = {} if rules is None else {"rules": rules}
     if args.layout is not None:
         layout = _read_layout(args.layout)
-        return {"layout": layout, "layout_file": args.layout}, Path(args.layout).stem
+        return {"layout": layout, "layout_file": args.layout, **extra}, Path(args.layout).stem
+    if getattr(args, "world_file", None) is not None:
+        path = args.world_file
+        try:
+            wf = read_world_file(path)
+            wf.make_env(rules=rules)
+        except WorldFileError as exc:
+            raise UsageError(f"invalid world file: {_one_line(exc)}") from None
+        except ValueError as exc:
+            raise UsageError(f"invalid world file {path}: {_one_line(exc)}") from None
+        text = read_text_capped(path, MAX_LAYOUT_BYTES, "world file")
+        return {"world_text": text, "world_file": path, **extra}, Path(path).stem
     if args.env is not None:
         kwargs = dict(args.env_args)
         return {"env_factory": args.env, "env_kwargs": kwargs}, args.env.rpartition(":")[2]
     if args.world is not None:
-        return {"world": args.world}, args.world
-    raise UsageError("give an environment: --world NAME, --layout FILE or --env MODULE:FACTORY")
+        return {"world": args.world, **extra}, args.world
+    raise UsageError(
+        "give an environment: --world NAME, --layout FILE or --env MODULE:FACTORY, or "
+        "--world-file FILE"
+    )
 
 
 def _specs(
@@ -699,10 +732,13 @@ def _specs(
     if getattr(args, "record_signals", None):
         extra["record_signals"] = True
     if experiment is not None:
-        if args.world or args.layout or args.env:
+        if args.world or args.layout or args.env or getattr(args, "world_file", None):
             raise UsageError(
-                "the experiment file names the environment; drop --world/--layout/--env"
+                "the experiment file names the environment; drop "
+                "--world/--layout/--env/--world-file"
             )
+        if getattr(args, "rules", None):
+            raise UsageError("the experiment file names the environment; drop --rules")
         if getattr(args, "method", None) or getattr(args, "methods", None):
             flag = "--method" if getattr(args, "method", None) else "--methods"
             raise UsageError(f"the experiment file names the methods; drop {flag}")

@@ -595,7 +595,8 @@ BAD_EXPERIMENTS = [
     ),
     (
         EXPERIMENT.replace('world = "b"', 'world = "b"\nfactory = "tests.cli_envs:corridor"'),
-        "env: give exactly one of world, layout, grid, factory; got world, factory",
+        "env: give exactly one of world, layout, grid, world_file, world_text, factory; "
+        "got world, factory",
     ),
     (EXPERIMENT.split("[methods.asf]")[0], "methods: name at least one method"),
     (EXPERIMENT.replace("[methods.asf]", "[methods.asf"), "invalid TOML"),

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from asf.envs.gridworld import GridWorld
+from asf.envs.worldfile import parse_world_file
 
 __all__ = [
     "LARGE_WORLDS",
@@ -10,7 +13,9 @@ __all__ = [
     "NO_CONFLICT_WORLDS",
     "PAPER_WORLDS",
     "PASSAGE_WORLDS",
+    "PEER_WORLDS",
     "WORLDS",
+    "WORLD_NAMES",
     "one_passage",
     "paper_world",
     "world",
@@ -205,6 +210,139 @@ WORLDS: dict[str, str] = {
 }
 
 
+#: The benchmark mazes of CQ-learning (De Hauwere, Vrancx & Nowé 2010-2011), as world files
+#: (:mod:`asf.envs.worldfile`) with the peer's rules (preset ``cq``). ``isr`` and
+#: ``tunnel2goal`` are those of ``../shared/peers/cq-learning.md``; all four were transcribed
+#: from the public re-implementation GitHub ``tkujiraski/MARL``: ``ISR.py`` and
+#: ``Tunnel2Goal.py`` at commit 5357992cd58da4df6715d5bd24d0323368d28608, ``CMU.py`` and
+#: ``TunnelToGoal3.py`` at commit 883fa7a507e76477f3d081cf05e04f81e393a997 (their ``map``
+#: arrays: obstacle cells and the blocked moves, which are thin walls where both cells are free;
+#: every blocked move was checked to be blocked from both sides). Free cells: ISR 43,
+#: Tunnel2Goal 25, CMU 133, Tunnel2Goal-3 55, as the modules' ``state`` counts say. Shortest
+#: joint episodes (breadth-first search over joint positions from the starts, every step moving
+#: all agents at once, until the step at which all are on their goals;
+#: ``tests/envs/test_peer_worlds.py``): under the ``cq`` rules ISR 5, Tunnel2Goal 11, CMU 31,
+#: Tunnel2Goal-3 12; with swaps forbidden ISR 6 (the figure the peer's notes give), Tunnel2Goal
+#: 11, CMU 33. Under the ``cq`` rules ISR's 5 needs a swap: one agent bumps once, then they
+#: swap cells in the bottom corridor.
+PEER_WORLDS: dict[str, str] = {
+    "isr": """\
+name = "isr"
+description = "ISR (CQ-learning, 10 x 9): each agent starts on the other's goal"
+preset = "cq"
+grid = [
+    "#.#.#.#.#",
+    ".........",
+    "#.#####.#",
+    "..#####..",
+    "#.#####.#",
+    "..#####..",
+    "#.#.###.#",
+    ".........",
+    "##..#.#.#",
+    "##..#####",
+]
+
+[[agents]]
+start = [6, 3]
+goal = [7, 0]
+
+[[agents]]
+start = [7, 0]
+goal = [6, 3]
+""",
+    "tunnel2goal": """\
+name = "tunnel2goal"
+description = "Tunnel2Goal (CQ-learning, 5 x 5): one goal for both, in a tunnel open at column 4"
+preset = "cq"
+grid = [
+    ".....",
+    ".....",
+    ".....",
+    ".....",
+    ".....",
+]
+walls = [
+    [[1, 0], [2, 0]],
+    [[1, 1], [2, 1]],
+    [[1, 2], [2, 2]],
+    [[1, 3], [2, 3]],
+    [[2, 0], [3, 0]],
+    [[2, 1], [3, 1]],
+    [[2, 2], [3, 2]],
+    [[2, 3], [3, 3]],
+]
+
+[[agents]]
+start = [0, 0]
+goal = [2, 0]
+
+[[agents]]
+start = [4, 0]
+goal = [2, 0]
+""",
+    "cmu": """\
+name = "cmu"
+description = "CMU (CQ-learning, 7 x 34): each agent starts on the other's goal"
+preset = "cq"
+grid = [
+    "###.#.#.#.#.#.######.#.#.#.#.#.#.#",
+    "#.................................",
+    "#####.#.#.#.#.#.##.#.#.#.#.#.#.#.#",
+    "####..#########.##.#########.#####",
+    "#.#.#.#.#.#.#.#....#.#.#.#.#.#.#.#",
+    "..................................",
+    "#.#.#.#.#.#.#.#.##.#.#.#.#.#.#.#.#",
+]
+
+[[agents]]
+start = [6, 32]
+goal = [6, 3]
+
+[[agents]]
+start = [6, 3]
+goal = [6, 32]
+""",
+    "tunnel2goal-3": """\
+name = "tunnel2goal-3"
+description = "Tunnel2Goal-3 (CQ-learning, 5 x 11): one goal for three agents"
+preset = "cq"
+grid = [
+    "...........",
+    "...........",
+    "...........",
+    "...........",
+    "...........",
+]
+walls = [
+    [[1, 0], [2, 0]],
+    [[1, 1], [2, 1]],
+    [[1, 2], [2, 2]],
+    [[1, 3], [2, 3]],
+    [[2, 0], [3, 0]],
+    [[2, 1], [3, 1]],
+    [[2, 2], [3, 2]],
+    [[2, 3], [3, 3]],
+]
+
+[[agents]]
+start = [0, 0]
+goal = [2, 0]
+
+[[agents]]
+start = [4, 0]
+goal = [2, 0]
+
+[[agents]]
+start = [2, 10]
+goal = [2, 0]
+""",
+}
+
+#: Every world name :func:`world` knows: :data:`WORLDS` and :data:`PEER_WORLDS`.
+WORLD_NAMES: tuple[str, ...] = (*WORLDS, *PEER_WORLDS)
+
+
 def paper_world(name: str, **kwargs: float | bool) -> GridWorld:
     """One of the paper's three worlds, ``"a"``, ``"b"`` or ``"c"`` (reconstructions, see below).
 
@@ -236,8 +374,9 @@ def paper_world(name: str, **kwargs: float | bool) -> GridWorld:
     return GridWorld(PAPER_WORLDS[name], **kwargs)  # type: ignore[arg-type]
 
 
-def world(name: str, **kwargs: float | bool) -> GridWorld:
-    """A named world from :data:`WORLDS`: the paper's ``a``, ``b``, ``c`` and the test worlds.
+def world(name: str, **kwargs: Any) -> GridWorld:
+    """A named world from :data:`WORLDS`: the paper's ``a``, ``b``, ``c`` and the test worlds,
+    or from :data:`PEER_WORLDS` (with the ``cq`` rules).
 
     The test worlds are those of ``NO_CONFLICT_WORLDS`` (agents can never meet: ``wall-5x5``,
     ``corridors-3x10``, ``corridors-5x12`` with three agents, ``rooms-7x7``, ``wall-6x8``) and of
@@ -252,6 +391,9 @@ def world(name: str, **kwargs: float | bool) -> GridWorld:
     >>> env.n_agents, env.state_sizes
     (2, (30, 30))
     """
+    if name in PEER_WORLDS:
+        return parse_world_file(PEER_WORLDS[name]).make_env(**kwargs)
+    kwargs = {k: v for k, v in kwargs.items() if not (k == "rules" and v is None)}
     if name not in WORLDS:
-        raise ValueError(f"unknown world {name!r}; allowed: {', '.join(sorted(WORLDS))}")
-    return GridWorld(WORLDS[name], **kwargs)  # type: ignore[arg-type]
+        raise ValueError(f"unknown world {name!r}; allowed: {', '.join(sorted(WORLD_NAMES))}")
+    return GridWorld(WORLDS[name], **kwargs)

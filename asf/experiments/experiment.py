@@ -10,10 +10,14 @@ Python 3.10)::
     greedy_cap = 100      # step cap of the final greedy trial
     storage = "dense"     # or "lazy"
 
-    [env]                 # exactly one of world, layout, grid, factory
+    [env]                 # exactly one of world, layout, grid, world_file, world_text, factory
     world = "b"           # a named world; layout = "file.txt" an ASCII layout file (relative
                           # to the experiment file); grid = "..." the layout inline;
-                          # factory = "package.module:callable" with [env.kwargs]
+                          # world_file = "maze.toml" a world file (asf.envs.worldfile),
+                          # world_text = "..." one inline; factory = "package.module:callable"
+                          # with [env.kwargs]
+    rules = "cq"          # optional, not with factory: a rule preset (asf.envs.RULE_PRESETS)
+                          # in place of the world's own rules
 
     [methods.asf]         # one table per method, in order; its keys are the method's parameters
     w = 256
@@ -63,7 +67,7 @@ RUN_KEYS = {
     "storage": "storage",
     "record_signals": "record_signals",
 }
-ENV_KEYS = ("world", "layout", "grid", "factory")
+ENV_KEYS = ("world", "layout", "grid", "world_file", "world_text", "factory")
 #: Largest layout file an experiment names.
 MAX_LAYOUT_BYTES = 4 * 1024 * 1024
 
@@ -86,8 +90,9 @@ class Experiment:
     Attributes
     ----------
     env : dict
-        ``{"world": name}``, ``{"grid": layout text, "layout_file": path?}`` or
-        ``{"factory": "module:callable", "kwargs": {...}}``.
+        ``{"world": name}``, ``{"grid": layout text, "layout_file": path?}``,
+        ``{"world_text": world file text, "world_file": path?}`` (each with ``"rules"``
+        optionally) or ``{"factory": "module:callable", "kwargs": {...}}``.
     methods : list of (str, dict)
         Method names (or ``module:name``) and their parameter values, in order.
     run : dict
@@ -116,18 +121,28 @@ class Experiment:
         run = {RUN_KEYS[k]: doc[k] for k in RUN_KEYS if k in doc}
         env_doc = _table(doc, "env", "")
         given = [k for k in ENV_KEYS if k in env_doc]
+        if set(given) == {"world_file", "world_text"}:
+            given = ["world_text"]  # the text, and where it came from (a record)
         if len(given) != 1:
             raise ExperimentError(
                 f"env: give exactly one of {', '.join(ENV_KEYS)}; got {', '.join(given) or 'none'}"
             )
         kind = given[0]
-        extra = sorted(set(env_doc) - {kind, "kwargs", "layout_file"})
+        allowed_extra = {kind, "kwargs", "layout_file", "rules"}
+        if kind == "world_text":
+            allowed_extra.add("world_file")
+        extra = sorted(set(env_doc) - allowed_extra)
         if extra or ("kwargs" in env_doc and kind != "factory"):
             bad = extra or ["kwargs"]
             raise ExperimentError(f"env: field {', '.join(bad)} does not go with {kind}")
+        if "rules" in env_doc and kind == "factory":
+            raise ExperimentError("env: field rules does not go with factory")
         value = env_doc[kind]
         if not isinstance(value, str):
             raise ExperimentError(f"env.{kind}: expected a string, got {type(value).__name__}")
+        rules = env_doc.get("rules")
+        if rules is not None and not isinstance(rules, str):
+            raise ExperimentError(f"env.rules: expected a string, got {type(rules).__name__}")
         env: dict[str, Any]
         if kind == "world":
             env = {"world": value}
@@ -137,6 +152,17 @@ class Experiment:
             env = {"grid": value}
             if isinstance(env_doc.get("layout_file"), str):
                 env["layout_file"] = env_doc["layout_file"]
+        elif kind == "world_text":
+            env = {"world_text": value}
+            if isinstance(env_doc.get("world_file"), str):
+                env["world_file"] = env_doc["world_file"]
+        elif kind == "world_file":
+            path = Path(base) / value
+            try:
+                text = read_text_capped(path, MAX_LAYOUT_BYTES, "world file")
+            except (OSError, ValueError) as exc:
+                raise ExperimentError(f"env.world_file: cannot read {str(path)!r}: {exc}") from None
+            env = {"world_text": text, "world_file": value}
         else:
             path = Path(base) / value
             try:
@@ -144,6 +170,8 @@ class Experiment:
             except (OSError, ValueError) as exc:
                 raise ExperimentError(f"env.layout: cannot read {str(path)!r}: {exc}") from None
             env = {"grid": text, "layout_file": value}
+        if rules is not None:
+            env["rules"] = rules
         methods_doc = _table(doc, "methods", "")
         if not methods_doc:
             raise ExperimentError("methods: name at least one method, as a table [methods.NAME]")
@@ -173,8 +201,12 @@ class Experiment:
             where = {"world": env["world"]}
         elif "grid" in env:
             where = {"layout": env["grid"], "layout_file": env.get("layout_file")}
+        elif "world_text" in env:
+            where = {"world_text": env["world_text"], "world_file": env.get("world_file")}
         else:
             where = {"env_factory": env["factory"], "env_kwargs": env.get("kwargs", {})}
+        if env.get("rules") is not None:
+            where["rules"] = env["rules"]
         run = {**self.run, **{k: v for k, v in overrides.items() if v is not None}}
         return [RunSpec(method=m, params=p, **where, **run) for m, p in self.methods]
 

@@ -36,7 +36,7 @@ from asf._validate import positive_int
 from asf._version import __version__
 from asf.agent import Agent
 from asf.detectors.base import ConvergenceDetector
-from asf.envs import GridWorld, world
+from asf.envs import RULE_PRESETS, GridWorld, parse_world_file, world
 from asf.envs.base import MultiAgentEnv
 from asf.experiments.methods import Method, class_path, get_method, import_object
 from asf.experiments.results import Results, RunRecord, signal_columns
@@ -99,6 +99,11 @@ def _check_world(_inst: Any, _attr: Any, value: str | None) -> None:
         world(value)  # raises ValueError naming the allowed worlds
 
 
+def _check_rules(_inst: Any, _attr: Any, value: str | None) -> None:
+    if value is not None and value not in RULE_PRESETS:
+        raise ValueError(f"unknown rules {value!r}; allowed: {', '.join(sorted(RULE_PRESETS))}")
+
+
 def _check_method(_inst: Any, _attr: Any, value: str | Method) -> None:
     get_method(value)  # raises ValueError naming the registered methods
 
@@ -152,12 +157,19 @@ class RunSpec:
     Parameters
     ----------
     world : str, optional
-        A name in :data:`asf.envs.WORLDS`. Exactly one of ``world``, ``layout`` and
-        ``env_factory`` is given.
+        A name in :data:`asf.envs.WORLD_NAMES`. Exactly one of ``world``, ``layout``,
+        ``world_text`` and ``env_factory`` is given.
     layout : str, optional
         An ASCII layout (:meth:`asf.envs.Layout.parse`).
     layout_file : str, optional
         Where ``layout`` came from (recorded in the results only).
+    world_text : str, optional
+        The text of a world file (:func:`asf.envs.parse_world_file`).
+    world_file : str, optional
+        Where ``world_text`` came from (recorded in the results only).
+    rules : str, optional
+        A rule preset (:data:`asf.envs.RULE_PRESETS`) in place of the grid world's own rules;
+        not with ``env_factory``.
     env_factory : str, optional
         ``"package.module:callable"`` returning the environment (see :func:`make_env`).
     env_kwargs : mapping, optional
@@ -184,6 +196,9 @@ class RunSpec:
     world: str | None = attrs.field(default=None, validator=_check_world)
     layout: str | None = None
     layout_file: str | None = None
+    world_text: str | None = None
+    world_file: str | None = None
+    rules: str | None = attrs.field(default=None, validator=_check_rules)
     env_factory: str | None = None
     env_kwargs: dict[str, Any] = attrs.field(factory=dict, converter=_dict)
     method: str | Method = attrs.field(default="asf", validator=_check_method)
@@ -197,9 +212,19 @@ class RunSpec:
     record_signals: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
 
     def __attrs_post_init__(self) -> None:
-        given = [self.world is not None, self.layout is not None, self.env_factory is not None]
+        given = [
+            self.world is not None,
+            self.layout is not None,
+            self.world_text is not None,
+            self.env_factory is not None,
+        ]
         if sum(given) != 1:
-            raise ValueError("give exactly one of a world name, a layout and an env factory")
+            raise ValueError(
+                "give exactly one of a world name, a layout and an env factory, or a world "
+                "file's text"
+            )
+        if self.rules is not None and self.env_factory is not None:
+            raise ValueError("rules apply to grid worlds, not to an env factory")
         if self.env_kwargs and self.env_factory is None:
             raise ValueError("env_kwargs are the arguments of env_factory, which is not given")
         self.resolved_params()  # unknown parameter names fail here, naming the method's
@@ -229,27 +254,45 @@ class RunSpec:
                 if self.layout_file
                 else "layout"
             )
+        if self.world_text is not None:
+            return (
+                os.path.splitext(os.path.basename(self.world_file))[0]
+                if self.world_file
+                else "world"
+            )
         return str(self.env_factory).rpartition(":")[2]
 
     def make_env(self) -> MultiAgentEnv:
         """A fresh environment of this configuration."""
         if self.world is not None:
-            return world(self.world)
+            return world(self.world, rules=self.rules)
         if self.layout is not None:
-            return GridWorld(self.layout)
+            return GridWorld(self.layout, rules=self.rules)
+        if self.world_text is not None:
+            return parse_world_file(self.world_text, source=self.world_file).make_env(
+                rules=self.rules
+            )
         assert self.env_factory is not None
         return make_env(self.env_factory, self.env_kwargs)
 
     def env_config(self) -> dict[str, Any]:
         """The environment as an experiment file names it."""
+        out: dict[str, Any]
         if self.world is not None:
-            return {"world": self.world}
-        if self.layout is not None:
-            out: dict[str, Any] = {"grid": self.layout}
+            out = {"world": self.world}
+        elif self.layout is not None:
+            out = {"grid": self.layout}
             if self.layout_file is not None:
                 out["layout_file"] = self.layout_file
-            return out
-        return {"factory": self.env_factory, "kwargs": dict(self.env_kwargs)}
+        elif self.world_text is not None:
+            out = {"world_text": self.world_text}
+            if self.world_file is not None:
+                out["world_file"] = self.world_file
+        else:
+            return {"factory": self.env_factory, "kwargs": dict(self.env_kwargs)}
+        if self.rules is not None:
+            out["rules"] = self.rules
+        return out
 
     def run_settings(self) -> dict[str, Any]:
         """The settings of the runs besides the method's parameters."""
@@ -825,7 +868,7 @@ def make_results(spec: RunSpec, records: Sequence[RunRecord], *, partial: bool =
     command); the file says so.
     """
     env, agents = prepare(spec)
-    layout = env.layout.render() if isinstance(env, GridWorld) else None
+    layout = env.layout.render() if isinstance(env, GridWorld) and env.layout.is_ascii else None
     info: dict[str, Any] = {
         "type": class_path(type(env)),
         "n_agents": env.n_agents,
@@ -841,6 +884,8 @@ def make_results(spec: RunSpec, records: Sequence[RunRecord], *, partial: bool =
             goal_reward=env.goal_reward,
             block_other_goals=env.block_other_goals,
         )
+        if not env.default_rules:  # beyond the default rules: record all of them
+            info.update(env.rules())
     method = spec.method_obj
     return Results(
         world=spec.world,

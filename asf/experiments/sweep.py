@@ -8,8 +8,9 @@ list: a list is an *axis*, and the sweep runs every point of the product of its 
     seed = [0, 1000]            # run settings may be axes too
 
     [env]
-    world = ["a", "b", "c"]     # or layout = ["x.txt", ...], grid = [...], factory with
-                                # [env.kwargs] whose list values are axes
+    world = ["a", "b", "c"]     # or layout = ["x.txt", ...], world_file = ["m.toml", ...],
+                                # grid = [...], factory with [env.kwargs] whose list values
+                                # are axes; rules = ["cq", ...] with any but factory
 
     [methods.asf]               # one configuration per point of its own grid
     detector = ["paper", "robust"]
@@ -330,7 +331,14 @@ def _experiment(doc: Mapping[str, Any], base: str | os.PathLike[str]) -> Experim
             text = _read_layout(str(path))
         except (OSError, ValueError) as exc:
             raise SweepError(f"env.layout: cannot read {str(path)!r}: {exc}") from None
-        env = {"grid": text, "layout_file": env["layout"]}
+        env = {"grid": text, "layout_file": env["layout"], **_rules_of(env)}
+    elif "world_file" in env and "world_text" not in env:
+        path = Path(base) / env["world_file"]
+        try:
+            text = _read_layout(str(path))
+        except (OSError, ValueError) as exc:
+            raise SweepError(f"env.world_file: cannot read {str(path)!r}: {exc}") from None
+        env = {"world_text": text, "world_file": env["world_file"], **_rules_of(env)}
     return Experiment(
         env,
         [(n, dict(p)) for n, p in doc["methods"].items()],
@@ -339,6 +347,10 @@ def _experiment(doc: Mapping[str, Any], base: str | os.PathLike[str]) -> Experim
 
 
 _LAYOUTS: dict[str, str] = {}
+
+
+def _rules_of(env: Mapping[str, Any]) -> dict[str, Any]:
+    return {"rules": env["rules"]} if env.get("rules") is not None else {}
 
 
 def _read_layout(path: str) -> str:
@@ -356,6 +368,10 @@ def _coordinates(
     for k in ENV_KEYS:
         if k in env:
             out["world" if k == "world" else k] = env[k]
+    if "world_text" in out and "world_file" in env:
+        del out["world_text"]  # the file names it (its text is in the configuration)
+    if env.get("rules") is not None:
+        out["rules"] = env["rules"]
     for k, v in dict(env.get("kwargs", {})).items():
         out[k] = v
     out["method"] = spec.method_name
@@ -371,7 +387,9 @@ def _coordinates(
 def _describe(
     env: Mapping[str, Any], name: str, params: Mapping[str, Any], run: Mapping[str, Any]
 ) -> str:
-    where = ", ".join(f"{k}={v!r}" for k, v in env.items() if k in ENV_KEYS and k != "grid")
+    where = ", ".join(
+        f"{k}={v!r}" for k, v in env.items() if k in ENV_KEYS and k not in ("grid", "world_text")
+    )
     given = ", ".join(f"{k}={v!r}" for k, v in {**params, **run}.items())
     return f"configuration {where or 'env'}, method {name}" + (f" ({given})" if given else "")
 

@@ -260,9 +260,11 @@ def grid_neighbours(
 ) -> Neighbours:
     """The cells within ``radius`` moves of a cell, for :class:`RegionFocus`.
 
-    Moves are the four compass moves through cells the agent can stand on: never obstacles, and
-    with ``agent`` given, not the goals of other agents when the world blocks them (the agent
-    cannot enter those, so their Q-values are never used). The cell itself is not included.
+    Moves are the four compass moves through cells the agent can stand on: never obstacles or
+    across a thin wall, and with ``agent`` given, not the goals of other agents when the world
+    blocks them (the agent cannot enter those, so their Q-values are never used). The cell itself
+    is not included. On a world that numbers its free cells only (``free_states``), cells are
+    those numbers: the local states.
 
     Parameters
     ----------
@@ -302,12 +304,15 @@ def grid_neighbours(
         if blocked:
             closed |= {g for j, g in enumerate(layout.goals) if j != agent}
     h, w = layout.height, layout.width
+    walls = layout.walls
 
     def adjacent(cell: int) -> Iterable[int]:
         r, c = divmod(cell, w)
         for rr, cc in ((r, c + 1), (r + 1, c), (r, c - 1), (r - 1, c)):
-            if 0 <= rr < h and 0 <= cc < w and rr * w + cc not in closed:
-                yield rr * w + cc
+            t = rr * w + cc
+            if 0 <= rr < h and 0 <= cc < w and t not in closed:
+                if not (walls and (min(cell, t), max(cell, t)) in walls):  # a thin wall
+                    yield t
 
     table: list[tuple[int, ...]] = []
     for start in range(h * w):
@@ -327,6 +332,12 @@ def grid_neighbours(
         table.append(tuple(sorted(seen)))
     cells = tuple(table)
     n = h * w
+    if isinstance(world, GridWorld) and world.free_states:
+        # local states number the free cells only: translate cells to states both ways
+        free = [world.cell_of(k) for k in range(world.state_sizes[0])]
+        index = {cell: k for k, cell in enumerate(free)}
+        cells = tuple(tuple(sorted(index[t] for t in cells[cell] if t in index)) for cell in free)
+        n = len(free)
 
     def neighbours(cell: int) -> tuple[int, ...]:
         if not 0 <= cell < n:

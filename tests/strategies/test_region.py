@@ -367,3 +367,25 @@ def test_focus_map_is_the_general_mechanism() -> None:
     focus.expand(Verdict(frozenset({2})))
     assert focus.map == FocusMap(0, (4, 3), [(), (), (1,), ()])
     assert focus.n_keys == 6
+
+
+def test_grid_neighbours_cross_no_thin_wall_and_number_free_cells_as_the_world_does() -> None:
+    from asf.envs import world
+
+    env = world("tunnel2goal")  # free cells numbered, thin walls around the tunnel (row 2)
+    assert env.free_states and env.layout.walls
+    nb = grid_neighbours(env, 1)
+    state = {env.cell_of(k): k for k in range(env.state_sizes[0])}
+
+    def cells(cell: int) -> list[int]:
+        return sorted(env.cell_of(t) for t in nb(state[cell]))
+
+    assert cells(5) == [0, 6]  # (1, 0): the wall below it closes (2, 0)
+    assert cells(10) == [11]  # the goal (2, 0): walls above and below
+    assert cells(14) == [9, 13, 19]  # (2, 4): the tunnel's open end
+    isr = world("isr")  # obstacles are not states: neighbours are states of free cells
+    nb_isr = grid_neighbours(isr, 2)
+    for k in range(isr.state_sizes[0]):
+        assert all(0 <= t < isr.state_sizes[0] for t in nb_isr(k))
+    with pytest.raises(ValueError, match=r"range\(43\)"):
+        nb_isr(43)
