@@ -5,7 +5,7 @@ of the components' declared parameters (:mod:`asf.components`) it fixes, which i
 under what names, and with which defaults. Methods live in one open registry:
 
 * the built-in methods (``single``, ``full``, ``asf``, ``region``, ``agentwise``,
-  ``region-agentwise``, ``asf-contract``, ``asf-oscillation``) are registered below with
+  ``region-agentwise``, ``asf-contract``, ``asf-oscillation``, ``cq``) are registered below with
   :func:`register_method`, the same public call a user has;
 * a package's methods appear by themselves through the entry-point group ``asf.methods``
   (each entry point names a :class:`Method`);
@@ -42,6 +42,7 @@ import attrs
 
 from asf.agent import Agent
 from asf.components import BuildContext, Parameter, parameters, params_class
+from asf.detectors.cq_solo import SoloCQDetector
 from asf.detectors.delta_q import DeltaQDetector
 from asf.detectors.never import NeverDetector
 from asf.detectors.per_state import PerStateDeltaQDetector
@@ -663,6 +664,26 @@ _builtin(
             description="one leap driven by the ΔQ analysis with the oscillation condition "
             "over all updates (PerStateDeltaQDetector(localise=False)); works across world "
             "sizes with w = 512",
+        ),
+        Method(
+            "cq",
+            focus=Component(
+                RegionFocus, fixed={"radius": 0, "unlocalised": "decline", "grow": True}
+            ),
+            detector=Component(
+                SoloCQDetector,
+                fixed={"reference_samples": 16},
+                defaults={"window": 20, "significance": 0.01},
+                rename={"window": "cq_window", "significance": "cq_significance"},
+            ),
+            learner=Component(QLambda, defaults={"alpha": 0.1, "gamma": 1.0, "lam": 0.0}),
+            exploration=Component(
+                EpsilonGreedy, defaults={"epsilon0": 0.1, "schedule": "constant"}
+            ),
+            description="CQ-learning in asf: each agent first learns alone and records its "
+            "rewards; a local state is augmented with the other agents' state where a t-test "
+            "finds a (state, action)'s recent rewards differ from the solo ones "
+            "(RegionFocus(radius=0) + SoloCQDetector; CQ's α, γ, λ=0, constant ε as defaults)",
         ),
     ]
 )

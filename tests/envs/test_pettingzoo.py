@@ -201,8 +201,8 @@ def test_grid_world_rejects_bad_actions_and_arguments() -> None:
         env.step({"agent_0": 0})
     with pytest.raises(ValueError, match=r"unknown agent.*'bob'"):
         env.step({"agent_0": 0, "agent_1": 0, "bob": 1})
-    with pytest.raises(ValueError, match="render_mode must be None or 'ansi'"):
-        GridWorldParallelEnv("0a", render_mode="human")
+    with pytest.raises(ValueError, match="render_mode must be None or one of 'ansi'"):
+        GridWorldParallelEnv("0a", render_mode="window")
     with pytest.raises(ValueError, match="max_cycles must be an int >= 1"):
         GridWorldParallelEnv("0a", max_cycles=0)
 

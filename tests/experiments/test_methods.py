@@ -31,6 +31,7 @@ from asf.detectors import (
     DeltaQDetector,
     NeverDetector,
     PerStateDeltaQDetector,
+    SoloCQDetector,
 )
 from asf.detectors.delta_q import VARIANTS
 from asf.envs import world
@@ -76,6 +77,9 @@ PARTS = {
     "asf-contract": (ContractingFocus, DeltaQDetector),
     "asf-oscillation": (OneLeapFocus, PerStateDeltaQDetector),
 }
+#: Every built-in: the methods of before (PARTS), and those added since, whose defaults are
+#: their own (cq: CQ-learning's parameters).
+BUILTINS = {**PARTS, "cq": (RegionFocus, SoloCQDetector)}
 
 #: The fields of the flat ``Params`` of before, with their defaults (the paper's, section 4.1).
 LEGACY_DEFAULTS: dict[str, Any] = {
@@ -124,9 +128,9 @@ def registry(monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, Any]]:
 
 
 def test_every_method_is_wired() -> None:
-    assert builtin_names() == set(PARTS)
+    assert builtin_names() == set(BUILTINS)
     env = world("b")
-    for method, (focus_type, detector_type) in PARTS.items():
+    for method, (focus_type, detector_type) in BUILTINS.items():
         agents = make_agents(env, method)
         assert [a.index for a in agents] == [0, 1]
         for a in agents:
@@ -142,7 +146,7 @@ def test_every_method_is_wired() -> None:
 
 
 def test_builtins_are_registered_compositions_not_a_chain_of_ifs() -> None:
-    for name in PARTS:
+    for name in BUILTINS:
         m, src = available_methods()[name]
         assert src == BUILTIN
         assert isinstance(m, Method) and m.name == name
@@ -179,6 +183,14 @@ def test_each_method_exposes_only_what_it_uses() -> None:
         "region-agentwise": agentwise + per_state + learning,
         "asf-contract": ["contract_min_visits", "min_children", "every", *delta_q, *learning],
         "asf-oscillation": ["w", "sigma", "tau", "drift", *learning],
+        "cq": [
+            "cq_window",
+            "cq_significance",
+            "min_reference",
+            "solo_trials",
+            "solo_seed",
+            *learning,
+        ],
     }
     for name, names in want.items():
         assert [mp.name for mp in get_method(name).parameters()] == names, name
@@ -191,7 +203,7 @@ def test_each_method_exposes_only_what_it_uses() -> None:
     )
 
 
-@pytest.mark.parametrize("method", [m for m in PARTS if m != "asf-contract"])
+@pytest.mark.parametrize("method", [m for m in BUILTINS if m != "asf-contract"])
 def test_lazy_and_dense_storage_give_identical_runs(method: str) -> None:
     runs = []
     for storage in ("dense", "lazy"):
@@ -729,7 +741,7 @@ def test_an_unknown_name_lists_the_registered_ones(registry: dict[str, Any]) -> 
     with pytest.raises(ValueError, match=r"unknown method 'nope'; allowed: ") as exc:
         get_method("nope")
     allowed = str(exc.value).split("allowed: ")[1]
-    for name in [*PARTS, "mine"]:
+    for name in [*BUILTINS, "mine"]:
         assert re.search(rf"(?<![\w-]){re.escape(name)}(?![\w-])", allowed), name
     assert "package.module:name" in allowed
 
@@ -748,7 +760,7 @@ def test_register_method(registry: dict[str, Any]) -> None:
     register_method(other, source="my package", replace=True)
     assert available_methods()["mine"] == (other, "my package")
     # the registry holds the built-ins and the user's methods alike
-    assert {n for n, (_m, s) in registry.items() if s == BUILTIN} == set(PARTS)
+    assert {n for n, (_m, s) in registry.items() if s == BUILTIN} == set(BUILTINS)
 
 
 def test_a_taken_name_needs_replace(registry: dict[str, Any]) -> None:
