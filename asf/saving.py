@@ -254,9 +254,11 @@ def _agent_entry(
         what = f"{where}: the {role}'s parameters"
         spec = given.get(role)
         params = None
-        if spec is not None and spec.get("class") == path:
+        own_hook = callable(getattr(obj, "build_params", None))
+        if spec is not None and spec.get("class") == path and not own_hook:
             # the method's own keywords; a value that is not plain data (an object the method
-            # fixes) falls back to the component's parameters, its state saves the rest
+            # fixes) falls back to the component's parameters, its state saves the rest (a
+            # component with build_params() says itself what rebuilds it)
             with contextlib.suppress(TypeError):
                 params = _plain(dict(spec["params"]), what, types=True)
         if params is None:

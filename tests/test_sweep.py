@@ -499,3 +499,13 @@ def test_the_estimate_says_what_it_rests_on(
     assert more.plan.estimate_basis == "from the runs already done"
     assert more.plan.estimate is not None and more.plan.todo == 4
     assert "estimate: ~" in more.plan.text()
+
+
+def test_a_store_whose_sweep_stopped_while_creating_it(tmp_path: Path) -> None:
+    sqlite3.connect(tmp_path / STORE_FILE).close()  # the file, no tables yet
+    with pytest.raises(StoreError, match="an empty sweep store"):
+        Store.read(tmp_path)
+    sweep = Sweep.from_dict(small())
+    assert run_sweep(sweep, tmp_path, backend=ProcessBackend(1), calibrate=False).ran == 2
+    with Store.read(tmp_path) as store:  # the next sweep makes it whole
+        assert store.counts() == {"done": 2, "pending": 0}

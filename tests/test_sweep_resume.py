@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from asf.experiments.backends import ProcessBackend
-from asf.experiments.store import Store
+from asf.experiments.store import Store, StoreError
 from asf.experiments.sweep import load_sweep
 from asf.experiments.sweep_run import run_sweep
 
@@ -60,7 +60,12 @@ def command(sweep_file: Path, out: Path) -> list[str]:
 def done_runs(out: Path) -> int:
     if not (out / "store.sqlite").exists():
         return 0
-    with Store.read(out) as store:
+    try:
+        store = Store.read(out)
+    except StoreError as exc:  # stopped while it created the store: nothing in it yet
+        assert "an empty sweep store" in str(exc)
+        return 0
+    with store:
         return store.counts()["done"]
 
 

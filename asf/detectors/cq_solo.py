@@ -24,13 +24,14 @@ learner never tried have no reference and are never tested
 from __future__ import annotations
 
 import inspect
+from collections.abc import Mapping
 from typing import Any
 
 import attrs
 import numpy as np
 
 from asf._validate import positive_int
-from asf.components import BuildContext, param
+from asf.components import BuildContext, param, parameters
 from asf.detectors.cq import CQDetector, RewardReference
 from asf.envs.base import MultiAgentEnv
 from asf.envs.gridworld import GridWorld
@@ -227,5 +228,17 @@ class SoloCQDetector(CQDetector):
         seed = params.get("solo_seed", 0)
         positive_int("solo_trials", 1)(None, None, trials)
         positive_int("solo_seed", 0)(None, None, seed)
-        params.setdefault("reference", record_solo_reference(ctx.env, ctx.agent, trials, seed))
+        given = params.get("reference")
+        if isinstance(given, Mapping):  # a saved agent's reference (build_params): no solo phase
+            params["reference"] = RewardReference.from_dict(given)
+        if params.get("reference") is None:  # (not setdefault: that would record it anyway)
+            params["reference"] = record_solo_reference(ctx.env, ctx.agent, trials, seed)
         return cls(state_of_key=focus.local_state, **params)
+
+    def build_params(self) -> dict[str, Any]:
+        """The keywords of :meth:`from_context` that rebuild this detector (saved agents,
+        :mod:`asf.saving`): its parameters and its recorded reference, so that a loaded agent
+        needs no solo phase (and no grid world) to be built."""
+        out = {p.name: getattr(self, p.name) for p in parameters(type(self))}
+        out["reference"] = None if self.reference is None else self.reference.to_dict()
+        return out

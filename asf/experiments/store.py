@@ -260,12 +260,23 @@ class Store:
         path = Path(folder) / STORE_FILE
         if not path.is_file():
             raise FileNotFoundError(f"{folder}: no sweep store ({STORE_FILE}) in this folder")
+        uri = path.resolve().as_uri()
         try:
-            conn = sqlite3.connect(
-                f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, isolation_level=None
-            )
+            conn = sqlite3.connect(f"{uri}?mode=ro", uri=True, timeout=30.0, isolation_level=None)
             store = cls(conn, path)
-            store._check_meta()
+            try:
+                store._check_meta()
+            except sqlite3.OperationalError as exc:
+                if "readonly" not in str(exc):
+                    raise
+                # a writer was killed mid-transaction: its hot journal must be rolled back,
+                # which a read-only connection cannot do; a read-write one does (and only reads)
+                conn.close()
+                conn = sqlite3.connect(
+                    f"{uri}?mode=rw", uri=True, timeout=30.0, isolation_level=None
+                )
+                store = cls(conn, path)
+                store._check_meta()
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"{path}: not a readable sweep store ({exc})") from None
         return store
@@ -293,6 +304,12 @@ class Store:
         self._check_meta()
 
     def _check_meta(self) -> None:
+        n_tables = self._conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]
+        if not n_tables:
+            raise StoreError(
+                f"{self.path}: an empty sweep store (a sweep stopped while creating it); run the "
+                "sweep again"
+            )
         try:
             meta = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError as exc:
