@@ -9,7 +9,7 @@ W=${1:-2}
 STUDIES=(
   detector/named detector/heldout detector/sensitivity detector/signals
   region/acceptance region/options region/window region/wscale region/contraction
-  agentwise/measurements
+  agentwise/measurements peers/compare
 )
 timed() { local t0=$SECONDS; "$@"; echo "[$(( SECONDS - t0 )) s] $*" >&2; }
 for s in "${STUDIES[@]}"; do
@@ -21,3 +21,4 @@ timed python studies/detector/tables.py > sweeps/detector-tables.md
 timed python studies/detector/plot_signals.py
 timed python studies/region/tables.py > sweeps/region-tables.md
 timed python studies/agentwise/tables.py > sweeps/agentwise-tables.md
+timed python studies/peers/tables.py > sweeps/peers-tables.md

@@ -70,7 +70,7 @@ class ParallelEnvAdapter(MultiAgentEnv):
     state_of : callable, optional
         ``state_of(agent_name, observation) -> int`` in ``range(state_sizes[i])``. Needed when
         the observation spaces are not ``Discrete``.
-    state_sizes : sequence of int or mapping of agent name to int, optional
+    state_sizes : sequence of int or mapping of str to int, optional
         Number of local states of each agent, in ``possible_agents`` order or by name. Required
         with ``state_of`` and only allowed with it.
 

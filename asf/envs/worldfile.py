@@ -114,7 +114,9 @@ class WorldFile:
     rules : dict
         Keyword arguments of :class:`~asf.envs.GridWorld` (the preset's, then the
         ``[rules]`` table's); empty for the default rules.
-    name, description : str
+    name : str
+        The world's name, as given (empty if not).
+    description : str
         As given (empty if not).
     preset : str or None
         The rule preset named by the file.
