@@ -1009,9 +1009,16 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
     elapsed = time.perf_counter() - start
     files = done.files
     claims = check_claims(done.results)
-    print(f"claims of section 4.2: {sum(c.held for c in claims)} of {len(claims)} held")
+    n_held = sum(c.verdict == "held" for c in claims)
+    n_dev = sum(c.verdict == "held with a deviation" for c in claims)
+    print(
+        f"claims of section 4.2: {n_held} held, {n_dev} held with a deviation, "
+        f"{len(claims) - n_held - n_dev} not held (of {len(claims)})"
+    )
     for c in claims:
-        print(f"  {'held    ' if c.held else 'NOT HELD'}  {c.text}")
+        print(f"  {c.verdict.upper():22}  {c.text}")
+        for ch in c.deviations:
+            print(f"      {ch.what}: {ch.numbers}")
     print(f"wrote {len(files)} files to {out}/: {', '.join(f.name for f in files)}")
     print(f"elapsed: {elapsed:.1f} s wall, {_cpu_seconds() - cpu0:.1f} s CPU, {workers} worker(s)")
     return 0

@@ -140,11 +140,25 @@ class Check:
     numbers : str
         Our numbers.
     passed : bool
+    paper : str, optional
+        The paper's figure this check confronts ours with ("around trial 20").
+    exact : bool, default False
+        Whether the check tests a number of the paper rather than its qualitative claim: failing
+        it leaves the claim standing, with a deviation (see :attr:`Claim.verdict`).
+    plain : str, optional
+        The deviation in plain words, for the summary's first lines when the check fails.
     """
 
     what: str
     numbers: str
     passed: bool
+    paper: str | None = None
+    exact: bool = False
+    plain: str | None = None
+
+
+#: The three verdicts of a claim.
+HELD, DEVIATION, NOT_HELD = "held", "held with a deviation", "not held"
 
 
 @attrs.frozen
@@ -163,8 +177,22 @@ class Claim:
     checks: list[Check]
 
     @property
+    def verdict(self) -> str:
+        """``"held"`` (every check passes), ``"held with a deviation"`` (every qualitative
+        check passes, a number of the paper does not: :attr:`deviations`) or ``"not held"``."""
+        if any(not c.passed and not c.exact for c in self.checks):
+            return NOT_HELD
+        return DEVIATION if self.deviations else HELD
+
+    @property
     def held(self) -> bool:
+        """Whether the claim holds in full (:attr:`verdict` is ``"held"``)."""
         return all(c.passed for c in self.checks)
+
+    @property
+    def deviations(self) -> list[Check]:
+        """The checks of the paper's numbers that fail."""
+        return [c for c in self.checks if c.exact and not c.passed]
 
 
 def _few(n: int) -> int:
@@ -186,6 +214,8 @@ def _identical_when_not_expanded(single: Results, asf: Results) -> tuple[int, in
 
 #: The paper's first-expansion trials (section 4.2).
 PAPER_SWITCH = {"b": 20, "c": 10}
+#: "Around trial N" holds within this many trials of N.
+SWITCH_TOLERANCE = 5
 
 
 def check_claims(results: Mapping[tuple[str, str], Results]) -> list[Claim]:
@@ -271,6 +301,21 @@ def check_claims(results: Mapping[tuple[str, str], Results]) -> list[Claim]:
                 "'slightly better')",
                 f"difference {a.last_mean - f.last_mean:+.2f} steps",
                 a.last_mean < f.last_mean,
+            )
+        )
+        checks.append(
+            Check(
+                f"({w}) full-state's mean over the last {a.last_n} trials at most 25 % above "
+                "ASF-Q's ('slightly' worse)",
+                f"full {f.last_mean:.2f}, ASF-Q {a.last_mean:.2f}: full "
+                f"{100 * (f.last_mean / a.last_mean - 1):+.0f} %",
+                f.last_mean <= 1.25 * a.last_mean,
+                paper="slightly worse",
+                exact=True,
+                plain=f"on ({w}) full-state learning is not slightly but much worse than ASF-Q "
+                f"after {a.n_trials} trials: {f.last_mean:.2f} steps per trial over the last "
+                f"{a.last_n} against ASF-Q's {a.last_mean:.2f} "
+                f"({100 * (f.last_mean / a.last_mean - 1):+.0f} %; 'slightly' allows +25 %)",
             )
         )
     claim(
@@ -361,10 +406,23 @@ def check_claims(results: Mapping[tuple[str, str], Results]) -> list[Claim]:
         )
         checks.append(
             Check(
-                f"({w}) median first-expansion trial between 5 and 50 (issue 3; the paper: around "
-                f"{PAPER_SWITCH[w]})",
+                f"({w}) median first-expansion trial between 5 and 50 (issue 3: 'soon')",
                 f"median {_f(med)}{rng}",
                 med is not None and 5 <= med <= 50,
+            )
+        )
+        checks.append(
+            Check(
+                f"({w}) median first-expansion trial within ±{SWITCH_TOLERANCE} of the paper's "
+                f"{PAPER_SWITCH[w]}",
+                f"median {_f(med)}, paper around {PAPER_SWITCH[w]}"
+                + ("" if med is None else f" ({med - PAPER_SWITCH[w]:+.1f} trials)"),
+                med is not None and abs(med - PAPER_SWITCH[w]) <= SWITCH_TOLERANCE,
+                paper=f"around trial {PAPER_SWITCH[w]}",
+                exact=True,
+                plain=f"on ({w}) ASF-Q switches later than the paper says: median first "
+                f"expansion at trial {_f(med)}, the paper's is around trial {PAPER_SWITCH[w]} "
+                f"(±{SWITCH_TOLERANCE} allowed)",
             )
         )
     claim(
@@ -472,19 +530,45 @@ def summary_markdown(
         out += [f"![{name}]({name})", "", caption, ""]
     claims = check_claims(results)
     if claims:
-        held = sum(c.held for c in claims)
+        counts = {v: sum(c.verdict == v for c in claims) for v in (HELD, DEVIATION, NOT_HELD)}
         out += [
             "## The claims of section 4.2",
             "",
-            f"{held} of {len(claims)} claims held (a claim holds when every check under it "
-            "passes; thresholds for 25 runs scale with the number of runs).",
+            f"Of {len(claims)} claims: {counts[HELD]} held, {counts[DEVIATION]} held with a "
+            f"deviation, {counts[NOT_HELD]} not held. A claim is held when every check under it "
+            "passes; held with a deviation when its qualitative checks pass but a number of the "
+            "paper's is off (✗ beside the paper's figure and ours); not held when a qualitative "
+            "check fails. Thresholds for 25 runs scale with the number of runs.",
             "",
         ]
         for i, c in enumerate(claims, 1):
-            verdict = "**held**" if c.held else "**not held**"
-            out.append(f"{i}. *{c.text}* — {verdict}")
+            out.append(f"{i}. *{c.text}* — **{c.verdict}**")
             for ch in c.checks:
                 mark = "✓" if ch.passed else "✗"
-                out.append(f"   - {mark} {ch.what}: {ch.numbers}")
+                paper = f" [paper: {ch.paper}]" if ch.paper else ""
+                out.append(f"   - {mark} {ch.what}{paper}: {ch.numbers}")
             out.append("")
+        lines = _deviation_lines(claims)
+        if lines:  # the deviations first, in plain words, right under the title
+            head = [
+                "**Where this reproduction departs from the paper:**",
+                "",
+                *[f"- {line}" for line in lines],
+                "",
+            ]
+            at = 2 + (2 if command else 0)
+            out[at:at] = head
     return "\n".join(out).rstrip() + "\n"
+
+
+def _deviation_lines(claims: Sequence[Claim]) -> list[str]:
+    """One plain sentence per failing check of a claim that is not held in full."""
+    out = []
+    for c in claims:
+        if c.verdict == HELD:
+            continue
+        for ch in c.checks:
+            if not ch.passed:
+                text = ch.plain or f"{ch.what}: {ch.numbers}"
+                out.append(f"{text[0].upper()}{text[1:]} ({c.verdict}: *{c.text}*).")
+    return out

@@ -9,7 +9,14 @@ import attrs
 import pytest
 
 from asf.experiments import Results, RunRecord
-from asf.experiments.summary import check_claims, config_stats, summary_markdown
+from asf.experiments.summary import (
+    DEVIATION,
+    HELD,
+    NOT_HELD,
+    check_claims,
+    config_stats,
+    summary_markdown,
+)
 
 N, T = 25, 60
 
@@ -77,11 +84,12 @@ def _paper_like() -> dict[tuple[str, str], Results]:
             w, "single", lambda r, k: 50 if k % 2 else 150, greedy=lambda r: None
         )
         out[w, "full"] = _res(w, "full", lambda r, k: 100 if k < 20 else 14, q=(3125, 3125))
+        paper = {"b": 20, "c": 10}[w]  # the paper's switch: around trial 20 in (b), 10 in (c)
         out[w, "asf"] = _res(
             w,
             "asf",
             lambda r, k: 30 if k < 12 else 12,
-            first=lambda r: 10 + r % 5,
+            first=lambda r, p=paper: p - 2 + r % 5,
             q_end=lambda r: [3125, 3125],
         )
     return out
@@ -170,11 +178,57 @@ def test_asf_greedy_threshold(successes: int, held: bool) -> None:
     assert _claim(check_claims(res), "converges").held is held
 
 
-@pytest.mark.parametrize(("first", "held"), [(5, True), (50, True), (4, False), (51, False)])
-def test_median_first_expansion_window(first: int, held: bool) -> None:
+@pytest.mark.parametrize(
+    ("first", "verdict"),
+    [
+        (20, HELD),
+        (15, HELD),
+        (25, HELD),  # "around trial 20": within ±5
+        (14, DEVIATION),
+        (26, DEVIATION),
+        (5, DEVIATION),  # still "soon" (5-50), but not around 20
+        (50, DEVIATION),
+        (4, NOT_HELD),
+        (51, NOT_HELD),
+    ],
+)
+def test_median_first_expansion_window(first: int, verdict: str) -> None:
     res = _paper_like()
     res["b", "asf"] = _res("b", "asf", lambda r, k: 30 if k < 12 else 12, first=lambda r: first)
-    assert _claim(check_claims(res), "soon detects").held is held
+    c = _claim(check_claims(res), "soon detects")
+    assert c.verdict == verdict
+    assert c.held is (verdict == HELD)
+    exact = [ch for ch in c.checks if ch.exact]
+    assert [ch.paper for ch in exact] == ["around trial 20", "around trial 10"]
+    assert [ch.passed for ch in exact] == [verdict == HELD, True]
+
+
+@pytest.mark.parametrize(
+    ("full_last", "verdict"), [(14, HELD), (15, HELD), (16, DEVIATION), (60, DEVIATION)]
+)
+def test_slightly_worse_means_at_most_25_percent(full_last: int, verdict: str) -> None:
+    # ASF-Q ends at 12 steps per trial: 1.25 x 12 = 15
+    res = _paper_like()
+    res["c", "full"] = _res("c", "full", lambda r, k: 100 if k < 20 else full_last, q=(3125, 3125))
+    c = _claim(check_claims(res), "slightly worse policies than ASF-Q")
+    assert c.verdict == verdict
+    (dev,) = [ch for ch in c.checks if ch.exact and ch.what.startswith("(c)")]
+    assert dev.paper == "slightly worse" and dev.passed is (verdict == HELD)
+
+
+def test_the_summary_opens_with_the_deviations_in_plain_words() -> None:
+    res = _paper_like()
+    assert "departs from the paper" not in summary_markdown(res)  # nothing to say
+    res["c", "asf"] = _res("c", "asf", lambda r, k: 30 if k < 12 else 12, first=lambda r: 33)
+    text = summary_markdown(res, command="asf reproduce")
+    head = text.split("## World", 1)[0]
+    assert "**Where this reproduction departs from the paper:**" in head
+    assert (
+        "On (c) ASF-Q switches later than the paper says: median first expansion at trial "
+        "33.0, the paper's is around trial 10" in head
+    )
+    assert "1 held with a deviation" in text
+    assert "— **held with a deviation**" in text
 
 
 @pytest.mark.parametrize(("asf_last", "held"), [(15, True), (16, False)])
@@ -183,7 +237,8 @@ def test_asf_policy_within_ten_percent_of_full(asf_last: int, held: bool) -> Non
     res = _paper_like()
     res["c", "asf"] = _res("c", "asf", lambda r, k: 30 if k < 12 else asf_last, first=lambda r: 10)
     c = _claim(check_claims(res), "slightly worse policies than ASF-Q")
-    assert c.checks[2].passed is held  # checks: (b) 1.1x, (b) strictly, (c) 1.1x, (c) strictly
+    # checks: (b) 1.1x, (b) strictly, (b) 'slightly', (c) 1.1x, (c) strictly, (c) 'slightly'
+    assert c.checks[3].passed is held
     assert not c.held  # 15 > 14: not the paper's "slightly better" either way
 
 
@@ -196,9 +251,9 @@ def test_summary_markdown() -> None:
     rows = [ln for ln in text.splitlines() if ln.startswith("| ")]
     assert sum(ln.startswith("| ASF-Q |") for ln in rows) == 3
     assert "| single-agent | 0/25 | – |" in text
-    assert "| ASF-Q | 25/25 | 12.0 |" in text
+    assert "| ASF-Q | 25/25 | 20.0 |" in text and "| ASF-Q | 25/25 | 10.0 |" in text
     assert "![f.png](f.png)" in text and "Cap." in text
-    assert "8 of 8 claims held" in text
+    assert "Of 8 claims: 8 held, 0 held with a deviation, 0 not held." in text
     assert text.count("**held**") == 8 and "**not held**" not in text
     res["a", "asf"] = _res("a", "asf", lambda r, k: 6, first=lambda r: 3)
     text = summary_markdown(res)
