@@ -1286,7 +1286,12 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
-        print(f"{prog}: interrupted before any run finished; no output written", file=sys.stderr)
+        if args.command in ("run", "compare", "reproduce"):
+            print(
+                f"{prog}: interrupted before any run finished; no output written", file=sys.stderr
+            )
+        else:  # a command that runs nothing (report, export, methods)
+            print(f"{prog}: interrupted; nothing written", file=sys.stderr)
         return EXIT_TERMINATED if isinstance(exc, _Terminated) else EXIT_INTERRUPTED
 
 

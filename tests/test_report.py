@@ -866,3 +866,16 @@ def test_report_of_a_sweep_folder(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert (folder / "report" / "final_steps-w.png").is_file()
     text = (folder / "report" / "report.md").read_text(encoding="utf-8")
     assert "| b | single | – | 2 |" in text
+
+
+def test_ctrl_c_during_asf_report_says_nothing_was_written(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def interrupted(*_args: Any, **_kwargs: Any) -> Any:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("asf.experiments.report.write_report", interrupted)
+    assert cli.main(["report", str(tmp_path)]) == 130
+    err = capsys.readouterr().err
+    assert err == "asf report: interrupted; nothing written\n"
+    assert not (tmp_path / "report").exists()
