@@ -61,12 +61,15 @@ ORPHAN = textwrap.dedent(
     import os, sys, time
     from asf.experiments.parallel import _start_watchdog
 
+    parent = os.getpid()  # taken before the fork: the child may run after the parent died
+    ready_r, ready_w = os.pipe()
     pid = os.fork()
     if pid == 0:
-        parent = os.getppid()
         _start_watchdog(parent, parent, interval=0.1)
+        os.write(ready_w, b"x")  # the watchdog runs: now the parent may be killed
         time.sleep(60)
         os._exit(0)
+    os.read(ready_r, 1)
     print("READY", os.getpid(), pid, flush=True)
     time.sleep(60)
     """
