@@ -150,37 +150,43 @@ def _pandas() -> Any:
         ) from exc
 
 
+#: Per metric: (axis label, title, table header); ``{last}`` is the number of final trials.
+_LABELS = {
+    "final_steps": (
+        "final steps (mean of the last {last} trials)",
+        "final steps (last {last} trials)",
+        "final steps (last {last})",
+    ),
+    "final_return": (
+        "final return (mean of the last {last} trials)",
+        "final return (last {last} trials)",
+        "final return (last {last})",
+    ),
+    "first_expansion": (
+        "first-expansion trial (runs that expanded)",
+        "first-expansion trial",
+        "first expansion (n)",
+    ),
+    "expansion_rate": ("expansion rate (fraction of runs)", "expansion rate", "expansion rate"),
+    "greedy_success": (
+        "greedy success rate (fraction of runs)",
+        "greedy success rate",
+        "greedy success",
+    ),
+    "q_entries": ("Q entries per agent at the end", "Q entries per agent", "Q entries"),
+}
+
+
 def _labels(metric: str, last: int) -> str:
-    return {
-        "final_steps": f"final steps (mean of the last {last} trials)",
-        "final_return": f"final return (mean of the last {last} trials)",
-        "first_expansion": "first-expansion trial (runs that expanded)",
-        "expansion_rate": "expansion rate (fraction of runs)",
-        "greedy_success": "greedy success rate (fraction of runs)",
-        "q_entries": "Q entries per agent at the end",
-    }[metric]
+    return _LABELS[metric][0].format(last=last)
 
 
 def _title_label(metric: str, last: int) -> str:
-    return {
-        "final_steps": f"final steps (last {last} trials)",
-        "final_return": f"final return (last {last} trials)",
-        "first_expansion": "first-expansion trial",
-        "expansion_rate": "expansion rate",
-        "greedy_success": "greedy success rate",
-        "q_entries": "Q entries per agent",
-    }[metric]
+    return _LABELS[metric][1].format(last=last)
 
 
 def _short_label(metric: str, last: int) -> str:
-    return {
-        "final_steps": f"final steps (last {last})",
-        "final_return": f"final return (last {last})",
-        "first_expansion": "first expansion (n)",
-        "expansion_rate": "expansion rate",
-        "greedy_success": "greedy success",
-        "q_entries": "Q entries",
-    }[metric]
+    return _LABELS[metric][2].format(last=last)
 
 
 # --- intervals -------------------------------------------------------------------------------

@@ -57,9 +57,9 @@ from typing import Any
 import attrs
 
 from asf._version import __version__
-from asf.experiments.parallel import RunSpec, make_results
+from asf.experiments.parallel import make_results, run_seed
 from asf.experiments.results import Results, RunRecord
-from asf.experiments.sweep import Sweep, _hash_config, config_hash
+from asf.experiments.sweep import Sweep, _hash_config
 
 __all__ = [
     "STORE_FILE",
@@ -367,9 +367,8 @@ class Store:
         new_configs = new_runs = 0
         headers = {}
         known = {h for (h,) in self._conn.execute("SELECT hash FROM configs")}
-        for spec in sweep.specs:  # outside the transaction: building agents takes time
-            h = config_hash(spec)
-            if h not in known:
+        for h, spec in zip(sweep.keys, sweep.specs, strict=True):
+            if h not in known:  # outside the transaction: building agents takes time
                 doc = make_results(spec, []).to_dict()
                 doc["runs"] = []
                 headers[h] = doc
@@ -378,8 +377,9 @@ class Store:
                 "INSERT INTO sweeps (started, asf_version, text) VALUES (?, ?, ?)",
                 (now, __version__, text),
             )
-            for spec, given in zip(sweep.specs, sweep.given_coordinates(), strict=True):
-                h = config_hash(spec)
+            for h, spec, given in zip(
+                sweep.keys, sweep.specs, sweep.given_coordinates(), strict=True
+            ):
                 row = self._conn.execute(
                     "SELECT coords, n_runs FROM configs WHERE hash = ?", (h,)
                 ).fetchone()
@@ -406,7 +406,7 @@ class Store:
                 self._conn.executemany(
                     "INSERT OR IGNORE INTO runs (hash, run, seed, status) "
                     "VALUES (?, ?, ?, 'pending')",
-                    [(h, r, _run_seed(spec, r)) for r in range(spec.n_runs)],
+                    [(h, r, run_seed(spec.seed, r)) for r in range(spec.n_runs)],
                 )
                 new_runs += self._conn.total_changes - before
         return new_configs, new_runs
@@ -660,14 +660,3 @@ def read_sweep(folder: str | os.PathLike[str]) -> list[SweepEntry]:
     """
     with Store.read(folder) as store:
         return [SweepEntry(cfg.hash, dict(cfg.coords), res) for res, cfg in store.results()]
-
-
-def _run_seed(spec: RunSpec, run: int) -> int:
-    from asf.experiments.parallel import run_seed
-
-    return run_seed(spec.seed, run)
-
-
-def coords_table(configs: Sequence[StoredConfig], axes: Sequence[str]) -> list[dict[str, Any]]:
-    """Each configuration's value of each axis (``None`` where it has none)."""
-    return [{a: c.coords.get(a) for a in axes} for c in configs]

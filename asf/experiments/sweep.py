@@ -197,12 +197,19 @@ class Sweep:
     merged : int
         Configurations of the file that repeat an earlier one (the same :func:`config_hash`),
         left out of :attr:`specs`.
+    keys : tuple of str
+        :func:`config_hash` of each configuration, in the order of :attr:`specs`.
     """
 
     specs: tuple[RunSpec, ...]
     axes: tuple[str, ...]
     merged: int = 0
     _coords: tuple[dict[str, Any], ...] = attrs.field(default=(), repr=False, alias="coords")
+    keys: tuple[str, ...] = attrs.field(default=(), repr=False)
+
+    def __attrs_post_init__(self) -> None:
+        if len(self.keys) != len(self.specs):  # built by hand: hash them here
+            object.__setattr__(self, "keys", tuple(config_hash(s) for s in self.specs))
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any], *, base: str | os.PathLike[str] = ".") -> Sweep:
@@ -233,7 +240,7 @@ class Sweep:
             parts = [(dict(doc), "")]
         specs: list[RunSpec] = []
         coords: list[dict[str, Any]] = []
-        seen: set[str] = set()
+        seen: dict[str, None] = {}
         merged = 0
         total = 0
         for part, where in parts:
@@ -247,7 +254,7 @@ class Sweep:
                 if h in seen:
                     merged += 1
                     continue
-                seen.add(h)
+                seen[h] = None
                 specs.append(spec)
                 coords.append(c)
         names: list[str] = []
@@ -261,15 +268,15 @@ class Sweep:
         axes = tuple(
             k for k in names if len({json.dumps(c.get(k), sort_keys=True) for c in coords}) > 1
         )
-        return cls(tuple(specs), axes, merged, coords=tuple(coords))
+        return cls(tuple(specs), axes, merged, coords=tuple(coords), keys=tuple(seen))
 
     def coordinates(self, spec: RunSpec) -> dict[str, Any]:
         """``spec``'s value of each axis (``None`` where its method has no such parameter)."""
         h = config_hash(spec)
-        for s, c in zip(self.specs, self._coords, strict=True):
-            if config_hash(s) == h:
-                return {a: c.get(a) for a in self.axes}
-        raise KeyError(f"configuration {h[:12]} is not part of this sweep")
+        if h not in self.keys:
+            raise KeyError(f"configuration {h[:12]} is not part of this sweep")
+        c = self._coords[self.keys.index(h)]
+        return {a: c.get(a) for a in self.axes}
 
     def all_coordinates(self) -> list[dict[str, Any]]:
         """:meth:`coordinates` of every configuration, in the order of :attr:`specs`."""

@@ -38,7 +38,7 @@ from asf.experiments.progress import Progress, format_duration
 from asf.experiments.results import write_text_atomic
 from asf.experiments.runner import Callback, TrialRecord
 from asf.experiments.store import Store, is_sweep_folder
-from asf.experiments.sweep import Sweep, config_hash, describe_axes
+from asf.experiments.sweep import Sweep, describe_axes
 
 __all__ = ["Plan", "SweepOutcome", "plan_sweep", "run_sweep"]
 
@@ -199,9 +199,8 @@ def plan_sweep(
     new_configs: int = 0,
 ) -> Plan:
     """The :class:`Plan` of ``sweep`` on a store it has been added to (see :func:`run_sweep`)."""
-    keys = [config_hash(s) for s in sweep.specs]
-    by_key = dict(zip(keys, sweep.specs, strict=True))
-    pending = store.pending(keys)
+    by_key = dict(zip(sweep.keys, sweep.specs, strict=True))
+    pending = store.pending(sweep.keys)
     todo_per: dict[str, int] = {}
     for h, _ in pending:
         todo_per[h] = todo_per.get(h, 0) + 1
@@ -218,18 +217,19 @@ def plan_sweep(
                 kinds_done.setdefault(_kind(by_key[h]), []).extend(
                     d / by_key[h].n_trials for d in ds
                 )
-        missing = [by_key[h] for h in todo_per if h not in per_run]
+        missing = [h for h in todo_per if h not in per_run]
         rates = {k: statistics.median(v) for k, v in kinds_done.items()}
         cal = _Calibration({}, 0, 0)
-        if calibrate and any(_kind(s) not in rates for s in missing):
-            cal = _calibrate([s for s in missing if _kind(s) not in rates], CALIBRATION_BUDGET)
+        unrated = [by_key[h] for h in missing if _kind(by_key[h]) not in rates]
+        if calibrate and unrated:
+            cal = _calibrate(unrated, CALIBRATION_BUDGET)
             rates.update(cal.rates)
-        for s in missing:
-            rate = rates.get(_kind(s))
+        for h in missing:
+            rate = rates.get(_kind(by_key[h]))
             if rate is None and rates:
                 rate = statistics.median(rates.values())
             if rate is not None:
-                per_run[config_hash(s)] = rate * s.n_trials
+                per_run[h] = rate * by_key[h].n_trials
         if len(per_run) == len(todo_per):
             total = sum(per_run[h] * n for h, n in todo_per.items())
             estimate = total / max(1, min(parallel, len(pending)))
@@ -321,9 +321,8 @@ def run_sweep(
             on_plan(plan)
         if not plan.todo:
             return SweepOutcome(plan, 0, time.perf_counter() - started)
-        keys = [config_hash(s) for s in sweep.specs]
-        by_key = dict(zip(keys, sweep.specs, strict=True))
-        jobs = [Job(h, by_key[h], r) for h, r in store.pending(keys)]
+        by_key = dict(zip(sweep.keys, sweep.specs, strict=True))
+        jobs = [Job(h, by_key[h], r) for h, r in store.pending(sweep.keys)]
         ran = 0
         with Progress(len(jobs), desc="sweep", stream=stream, enabled=progress) as bar:
 
@@ -345,11 +344,10 @@ def _dry_plan(
     sweep: Sweep, counts: dict[str, int], root: Path, parallel: int, calibrate: bool
 ) -> Plan:
     """The plan without recording the sweep: runs not done in the store count as to do."""
-    done_keys = {h: counts.get(h, 0) for h in (config_hash(s) for s in sweep.specs)}
     todo_specs = []
     todo = 0
-    for s in sweep.specs:
-        left = max(0, s.n_runs - done_keys[config_hash(s)])
+    for h, s in zip(sweep.keys, sweep.specs, strict=True):
+        left = max(0, s.n_runs - counts.get(h, 0))
         if left:
             todo_specs.append((s, left))
             todo += left
@@ -369,7 +367,7 @@ def _dry_plan(
         n_runs=sweep.n_runs,
         done=sweep.n_runs - todo,
         todo=todo,
-        new_configs=sum(1 for s in sweep.specs if config_hash(s) not in counts),
+        new_configs=sum(1 for h in sweep.keys if h not in counts),
         axes=describe_axes(sweep),
         merged=sweep.merged,
         estimate=estimate,
