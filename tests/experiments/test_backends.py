@@ -284,7 +284,9 @@ def test_ray_backend_records_are_the_process_backend_s(
     got = collect(ray_backend, JOBS)
     check_records(got, expected)
     assert {d.worker.rsplit(":", 1)[1] for d in got} != {str(os.getpid())}  # ran elsewhere
-    by_process = {(d.key, d.run): d.record for d in collect(ProcessBackend(2), JOBS)}
+    # in this process: forking a pool from a process connected to Ray is unsafe (its children
+    # copy Ray's core worker), and the records do not depend on the number of workers
+    by_process = {(d.key, d.run): d.record for d in collect(ProcessBackend(1), JOBS)}
     assert {(d.key, d.run): d.record for d in got} == by_process
     print(f"ray: {len(JOBS)} runs in {time.perf_counter() - started:.2f} s")
 
@@ -304,7 +306,8 @@ def test_a_sweep_on_ray_stores_what_a_sweep_on_processes_stores(
         }
     )
     dumps = []
-    for name, backend in (("process", ProcessBackend(2)), ("ray", ray_backend)):
+    # ProcessBackend(1): no pool forked from a process connected to Ray (see above)
+    for name, backend in (("process", ProcessBackend(1)), ("ray", ray_backend)):
         out = run_sweep(sweep, tmp_path / name, backend=backend, calibrate=False)
         assert out.ran == sweep.n_runs == 48
         with Store.read(tmp_path / name) as store:
