@@ -125,8 +125,23 @@ def test_a_huge_radius_ends_at_once(tmp_path: Path) -> None:
 
 
 def _run(out: Path, *extra: str) -> list[str]:
-    return ["run", "--world", "a", "--method", "single", "--runs", "1", "--trials", "2",
-            "--workers", "1", "--out", str(out), "-q", *extra]
+    return [
+        "run",
+        "--world",
+        "a",
+        "--method",
+        "single",
+        "--runs",
+        "1",
+        "--trials",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "-q",
+        *extra,
+    ]
 
 
 def test_a_folder_with_results_needs_force_and_is_then_replaced_whole(
@@ -172,18 +187,37 @@ def test_two_commands_on_one_out_one_runs_the_other_is_refused(tmp_path: Path) -
 
     out = tmp_path / "out"
     lock = tmp_path / ".out.lock"
-    long = [sys.executable, "-m", "asf.cli", "run", "--world", "passage-9x9", "--method",
-            "full", "--runs", "50", "--trials", "300", "--workers", "1", "--out", str(out), "-q"]
-    first = subprocess.Popen(long, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.PIPE, text=True)
+    long = [
+        sys.executable,
+        "-m",
+        "asf.cli",
+        "run",
+        "--world",
+        "passage-9x9",
+        "--method",
+        "full",
+        "--runs",
+        "50",
+        "--trials",
+        "300",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "-q",
+    ]
+    first = subprocess.Popen(
+        long, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     try:
         deadline = time.monotonic() + 30
         while not lock.exists():
             assert first.poll() is None, first.stderr.read() if first.stderr else ""
             assert time.monotonic() < deadline, "the first command never took the lock"
             time.sleep(0.05)
-        second = subprocess.run([*long, "--force"], stdin=subprocess.DEVNULL,
-                                capture_output=True, text=True, timeout=60)
+        second = subprocess.run(
+            [*long, "--force"], stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60
+        )
         assert second.returncode == 2
         lines = second.stderr.strip().splitlines()
         assert len(lines) == 1 and ".out.lock" in lines[0] and str(first.pid) in lines[0]

@@ -34,11 +34,9 @@ import os
 import signal
 import socket
 import sys
-import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from types import FrameType
 from typing import Any
 
 import attrs
@@ -51,7 +49,9 @@ from asf.experiments.parallel import (
     _interrupt_signal,
     _Pending,
     _run_pool,
+    _Seen,
     _signals_deferred,
+    _signals_seen,
     _sigterm_interrupts,
     available_cpus,
     run_one,
@@ -416,7 +416,7 @@ class RayBackend(Backend):
         try:
             with _sigterm_interrupts(), _signals_seen(seen):
                 self.connect()
-                self._run(jobs, on_done, pending)
+                self._run(jobs, on_done, pending, seen)
         except KeyboardInterrupt as exc:
             # Ray turns an exception raised by a signal handler while it waits into a plain
             # KeyboardInterrupt: which signal it was is known from the handler
@@ -439,7 +439,11 @@ class RayBackend(Backend):
                 self._ray.cancel(ref, force=True)
 
     def _run(
-        self, jobs: list[Job], on_done: Callable[[Done], None], pending: dict[Any, int]
+        self,
+        jobs: list[Job],
+        on_done: Callable[[Done], None],
+        pending: dict[Any, int],
+        seen: _Seen,
     ) -> None:
         ray = self._ray
         max_pending = self._in_flight()
@@ -482,6 +486,7 @@ class RayBackend(Backend):
             while queue and len(pending) < max_pending:
                 submit()
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=_POLL)
+            seen.check()
             for ref in ready:
                 del pending[ref]
                 done = _get(ray, ref)
@@ -490,6 +495,7 @@ class RayBackend(Backend):
                 self._per_run = took if prev is None else 0.7 * prev + 0.3 * took
                 for d in done:
                     on_done(d)
+                    seen.check()
 
 
 #: Seconds to wait for a cluster's head to accept a connection before Ray is asked to connect.
@@ -547,40 +553,6 @@ def _get(ray: Any, ref: Any) -> list[Done]:
             raise cause from exc
         raise
     return out
-
-
-class _Seen:
-    """The last signal whose handler :func:`_signals_seen` saw called (``None``: none)."""
-
-    signum: int | None = None
-
-
-@contextlib.contextmanager
-def _signals_seen(seen: _Seen) -> Iterator[None]:
-    """While in the block, SIGINT's and SIGTERM's Python handlers note the signal in ``seen``
-    before they act (main thread only; the handlers are put back after the block)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    saved: dict[int, Any] = {}
-
-    def wrap(handler: Callable[[int, FrameType | None], Any]) -> Any:
-        def noting(signum: int, frame: FrameType | None) -> Any:
-            seen.signum = signum
-            return handler(signum, frame)
-
-        return noting
-
-    try:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            handler = signal.getsignal(signum)
-            if callable(handler):
-                saved[signum] = handler
-                signal.signal(signum, wrap(handler))
-        yield
-    finally:
-        for saved_signum, previous in saved.items():
-            signal.signal(saved_signum, previous)
 
 
 @contextlib.contextmanager

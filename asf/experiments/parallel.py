@@ -708,6 +708,66 @@ class _Pending:
             signal.raise_signal(signum)
 
 
+#: Seconds between checks for a lost interruption while waiting for results.
+_POLL = 0.1
+
+
+class _Seen:
+    """What the SIGINT and SIGTERM handlers wrapped by :func:`_signals_seen` did.
+
+    ``signum`` is the last signal whose handler ran; ``raised`` a signal whose handler raised
+    (``None``: none). Python drops an exception that a signal handler raises while a garbage
+    collector callback or a ``__del__`` runs (it only prints "Exception ignored"), so a loop that
+    waits for results calls :meth:`check` to raise such a lost interruption again.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.raised: int | None = None
+
+    def check(self) -> None:
+        """Raise the interruption whose exception was lost, if there is one: a
+        :class:`_Terminated` for SIGTERM, a ``KeyboardInterrupt`` for SIGINT."""
+        if self.raised is None:
+            return
+        signum, self.raised = self.raised, None
+        if signum == signal.SIGTERM:
+            raise _Terminated
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _signals_seen(seen: _Seen) -> Iterator[None]:
+    """While in the block, SIGINT's and SIGTERM's Python handlers note in ``seen`` the signal
+    and whether they raised (main thread only; the handlers are put back after the block)."""
+    if not _in_main_thread():
+        yield
+        return
+    saved: dict[int, Any] = {}
+
+    def wrap(handler: Callable[[int, FrameType | None], Any]) -> Any:
+        def noting(signum: int, frame: FrameType | None) -> Any:
+            seen.signum = signum
+            try:
+                return handler(signum, frame)
+            except BaseException:
+                seen.raised = signum
+                raise
+
+        return noting
+
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(signum)
+            if callable(handler):
+                saved[signum] = handler
+                signal.signal(signum, wrap(handler))
+        yield
+    finally:
+        for saved_signum, previous in saved.items():
+            signal.signal(saved_signum, previous)
+
+
 @contextlib.contextmanager
 def _signals_deferred() -> Iterator[_Pending]:
     """SIGINT and SIGTERM are recorded, not acted on, inside the block (main thread only).
@@ -757,10 +817,21 @@ def _run_pool(
     ctx = multiprocessing.get_context()
     with _signals_deferred() as pending:
         pool = ctx.Pool(n, initializer=_worker_init, initargs=(os.getpid(),))
+    seen = _Seen()
     try:
-        pending.deliver()  # a signal that came while the pool started acts now
-        for out in pool.imap_unordered(task, jobs, chunksize=1):
-            collect(out)
+        with _signals_seen(seen):
+            pending.deliver()  # a signal that came while the pool started acts now
+            results = pool.imap_unordered(task, jobs, chunksize=1)
+            for _ in range(len(jobs)):
+                while True:
+                    try:
+                        out = results.next(timeout=_POLL)
+                    except multiprocessing.TimeoutError:
+                        seen.check()
+                    else:
+                        break
+                collect(out)
+                seen.check()
     except BaseException:
         with _signals_deferred():  # another Ctrl-C must not leave the workers half-stopped
             pool.terminate()

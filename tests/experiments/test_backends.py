@@ -207,24 +207,49 @@ def sigint_raises() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
+class _LostOnCollection:
+    """An object whose ``__del__`` sends ``sig`` to this process and lets the handler run
+    there: Python drops the exception the handler raises (it only reports it as unraisable),
+    as it does for a handler that runs inside a garbage collector callback."""
+
+    def __init__(self, sig: signal.Signals) -> None:
+        self.sig = sig
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), self.sig)
+        time.sleep(0.05)  # the handler runs in here
+
+
 def interrupting(
-    sig: signal.Signals, after: int, seen: list[Done], *, waiting: bool = False
+    sig: signal.Signals, after: int, seen: list[Done], *, waiting: bool = False, lost: bool = False
 ) -> Callable[[Done], None]:
     """An on_done that sends ``sig`` to this process once ``after`` jobs are done: at once (the
     signal comes in on_done), or with ``waiting`` a little later from another thread (it comes
-    while the backend waits for results)."""
+    while the backend waits for results), or with ``lost`` from inside a ``__del__``, where
+    the exception its handler raises is dropped."""
 
     def on_done(d: Done) -> None:
         seen.append(d)
         if len(seen) != after:
             return
-        if waiting:
+        if lost:
+            _LostOnCollection(sig)  # collected at once
+        elif waiting:
             threading.Timer(0.05, os.kill, (os.getpid(), sig)).start()
         else:
             os.kill(os.getpid(), sig)
             time.sleep(10)  # the handler interrupts this at once
 
     return on_done
+
+
+@pytest.fixture
+def dropped(monkeypatch: pytest.MonkeyPatch) -> list[BaseException]:
+    """The exceptions Python drops as unraisable while the test runs (collected, not
+    printed)."""
+    got: list[BaseException] = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: got.append(u.exc_value))
+    return got
 
 
 SIGNALS = [signal.SIGINT, signal.SIGTERM]
@@ -255,6 +280,19 @@ def test_process_backend_interrupted_raises_runs_interrupted(
     assert stop.signal == sig and isinstance(stop, KeyboardInterrupt)
     assert (stop.records, stop.complete) == ([], [])
     assert len(seen) == 2
+
+
+@pytest.mark.usefixtures("sigint_raises")
+@pytest.mark.parametrize("sig", SIGNALS, ids=SIGNAL_IDS)
+def test_process_backend_acts_on_an_interruption_whose_exception_python_dropped(
+    sig: signal.Signals, dropped: list[BaseException]
+) -> None:
+    seen: list[Done] = []
+    with pytest.raises(RunsInterrupted) as info:
+        ProcessBackend(2).run(LONG, interrupting(sig, 2, seen, lost=True))
+    assert len(dropped) == 1 and isinstance(dropped[0], KeyboardInterrupt)  # it was lost
+    assert info.value.signal == sig
+    assert 2 <= len(seen) < len(LONG)
 
 
 # -- Ray -------------------------------------------------------------------------------------
@@ -366,3 +404,23 @@ def test_ray_backend_interrupted_cancels_and_shuts_down_its_instance(
     assert closed == [True] and 1 <= len(seen) < len(LONG)
     monkeypatch.undo()
     assert collect(ray_backend, JOBS[:2])  # the cancelled tasks are gone, the instance is there
+
+
+@pytest.mark.usefixtures("sigint_raises")
+@pytest.mark.parametrize("sig", SIGNALS, ids=SIGNAL_IDS)
+def test_ray_backend_acts_on_an_interruption_whose_exception_python_dropped(
+    ray_backend: RayBackend,
+    monkeypatch: pytest.MonkeyPatch,
+    sig: signal.Signals,
+    dropped: list[BaseException],
+) -> None:
+    closed: list[bool] = []
+    monkeypatch.setattr(ray_backend, "close", lambda: closed.append(True))
+    seen: list[Done] = []
+    with pytest.raises(RunsInterrupted) as info:
+        ray_backend.run(LONG, interrupting(sig, 1, seen, lost=True))
+    assert len(dropped) == 1 and isinstance(dropped[0], KeyboardInterrupt)  # it was lost
+    assert info.value.signal == sig and closed == [True]
+    assert 1 <= len(seen) < len(LONG)
+    monkeypatch.undo()
+    assert collect(ray_backend, JOBS[:2])

@@ -121,8 +121,9 @@ def test_lazy_tables_cannot_contract_and_say_so() -> None:
     with pytest.raises(ValueError, match="count_visits=True"):
         Agent(0, QLambda(focus.n_keys, 5), focus, NeverDetector())
     with pytest.raises(ValueError, match="storage='dense'"):
-        Agent(0, QLambda(focus.n_keys, 5, storage="lazy", count_visits=True), focus,
-              NeverDetector())
+        Agent(
+            0, QLambda(focus.n_keys, 5, storage="lazy", count_visits=True), focus, NeverDetector()
+        )
 
 
 def test_contracting_focus_validates_its_parameters() -> None:
