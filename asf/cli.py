@@ -26,7 +26,7 @@ import types
 import typing
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, Literal, NoReturn
 
 from asf._files import read_text_capped
 from asf._version import __version__
@@ -506,13 +506,23 @@ def _parser(
         help="the paper's worlds × methods: results files, figure1.png, figure3.png, summary.md",
         description="Run the three paper worlds (a, b, c) × the three methods (single, full, "
         "asf) and write results-<world>-<method>.json, figure1.png, figure3.png and summary.md "
-        "into DIR. Needs matplotlib (the plot extra).",
+        "into DIR; then the same runs continued to --horizon trials "
+        "(N-trials/results-<world>-<method>.json, N-trials/figure3.png, a second part of "
+        "summary.md). Needs matplotlib (the plot extra).",
     )
     rep.add_argument(
         "--format",
         default="png",
         metavar="FMT[,FMT]",
         help="figure formats, among png, svg, pdf (default: png)",
+    )
+    rep.add_argument(
+        "--horizon",
+        type=_int_type("horizon", 0, MAX_TRIALS),
+        default=None,
+        metavar="N",
+        help="trials of the second part, the same runs continued (more than --trials; 0 leaves "
+        "it out; default: 300, or none when --trials is 300 or more)",
     )
     _add_run_options(rep, "results/reproduce")
 
@@ -976,18 +986,25 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
         ],
         "invalid configuration",
     )
-    _check_budget(args, specs)
+    asked: int | Literal["auto"] | None = "auto" if args.horizon is None else args.horizon or None
+    horizon = reproduce._horizon_for(specs, asked)
+    longer = _checked(
+        lambda: [] if horizon is None else reproduce.horizon_specs(specs, horizon),
+        f"--horizon {args.horizon} (0 leaves the second part out)",
+    )
+    _check_budget(args, [*specs, *longer])
     _prepare_all(specs)
     out = Path(args.out if args.out is not None else "results/reproduce")
     _check_out(out, args.force)
     workers = _workers(args)
+    then = f", then the same runs to {horizon} trials" if horizon else ""
     print(
         f"asf reproduce: worlds a, b, c × methods single, full, asf; {settings['n_runs']} runs × "
-        f"{settings['n_trials']} trials, seed {settings['seed']}, {workers} worker(s)"
+        f"{settings['n_trials']} trials{then}, seed {settings['seed']}, {workers} worker(s)"
     )
     start, cpu0 = time.perf_counter(), _cpu_seconds()
     command = shlex.join(["asf", "reproduce", *argv])
-    progress = _progress(args, specs, "asf reproduce")
+    progress = _progress(args, [*specs, *longer], "asf reproduce")
     try:
         with progress:
             done = reproduce.reproduce_paper(
@@ -998,9 +1015,10 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
                 on_run=lambda _i, _r: progress.update(),
                 formats=formats,
                 force=args.force,
+                horizon=horizon,
             )
     except RunsInterrupted as stop:
-        written = sorted(out.glob("results-*.json")) if out.is_dir() else []
+        written = sorted(out.rglob("results-*.json")) if out.is_dir() else []
         return _interrupted("asf reproduce", written, stop)
     except (OutputError, OutputLockedError) as exc:
         raise UsageError(str(exc)) from None
@@ -1019,7 +1037,18 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
         print(f"  {c.verdict.upper():22}  {c.text}")
         for ch in c.deviations:
             print(f"      {ch.what}: {ch.numbers}")
-    print(f"wrote {len(files)} files to {out}/: {', '.join(f.name for f in files)}")
+    if done.horizon:
+        later = check_claims(done.horizon)
+        verdicts = [c.verdict for c in later]
+        print(
+            f"the same claims at {horizon} trials: {verdicts.count('held')} held, "
+            f"{verdicts.count('held with a deviation')} held with a deviation, "
+            f"{len(later) - verdicts.count('held') - verdicts.count('held with a deviation')} "
+            f"not held (summary.md, second part)"
+        )
+    base = next((f.parent for f in files if f.name == "summary.md"), out)
+    shown = ", ".join(str(f.relative_to(base)) if f.is_relative_to(base) else f.name for f in files)
+    print(f"wrote {len(files)} files to {out}/: {shown}")
     print(f"elapsed: {elapsed:.1f} s wall, {_cpu_seconds() - cpu0:.1f} s CPU, {workers} worker(s)")
     return 0
 

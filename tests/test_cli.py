@@ -1031,7 +1031,7 @@ def test_sigint_during_run(tmp_path: Path) -> None:
 def test_no_progress_bar_when_stderr_is_not_a_terminal(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert _main(["reproduce", *TINY, "--out", str(tmp_path / "rep")]) == 0
+    assert _main(["reproduce", *TINY, "--horizon", "6", "--out", str(tmp_path / "rep")]) == 0
     captured = capsys.readouterr()
     assert captured.err == "" and "\r" not in captured.out
     assert "claims of section 4.2" in captured.out

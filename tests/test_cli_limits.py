@@ -62,8 +62,11 @@ def test_a_plan_beyond_the_budget(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_the_budget_counts_every_configuration(capsys: pytest.CaptureFixture[str]) -> None:
-    # 9 configurations × 25 runs × (100 × 1000 + 100) = 22,522,500 joint steps
-    line = _refused(["reproduce", "--budget", "22522499"], capsys, "22,522,500")
+    # 9 configurations × 25 runs × (100 × 1000 + 100) = 22,522,500 joint steps, and the same
+    # runs to 300 trials: 9 × 25 × (300 × 1000 + 100) = 67,522,500 more
+    line = _refused(["reproduce", "--budget", "90044999"], capsys, "90,045,000")
+    assert "more than --budget 90,044,999" in line
+    line = _refused(["reproduce", "--horizon", "0", "--budget", "22522499"], capsys, "22,522,500")
     assert "more than --budget 22,522,499" in line
 
 

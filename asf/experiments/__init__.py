@@ -73,7 +73,14 @@ from asf.experiments.report import (
     wilson_interval,
     write_report,
 )
-from asf.experiments.reproduce import Reproduction, reproduce_paper, reproduce_specs
+from asf.experiments.reproduce import (
+    HORIZON,
+    Reproduction,
+    horizon_folder,
+    horizon_specs,
+    reproduce_paper,
+    reproduce_specs,
+)
 from asf.experiments.results import (
     FORMAT,
     FORMAT_VERSION,
@@ -131,7 +138,14 @@ __all__ += ["FORMAT", "FORMAT_VERSION", "SIGNAL_COLUMNS", "Results", "ResultsFor
 __all__ += ["RunRecord", "read_results", "validate_results", "write_results"]
 __all__ += ["DENSE_LIMIT", "SEED_DERIVATION", "RunSpec", "SignalRecorder", "make_results"]
 __all__ += ["prepare", "run_many", "run_one", "run_seed"]
-__all__ += ["Reproduction", "reproduce_paper", "reproduce_specs"]
+__all__ += [
+    "HORIZON",
+    "Reproduction",
+    "horizon_folder",
+    "horizon_specs",
+    "reproduce_paper",
+    "reproduce_specs",
+]
 __all__ += ["Check", "Claim", "ConfigStats", "check_claims", "config_stats", "summary_markdown"]
 __all__ += ["FORMATS", "PlotDependencyError", "compare_figure", "figure1", "figure3"]
 __all__ += ["require_matplotlib", "save_figure"]

@@ -1,5 +1,9 @@
 """``asf reproduce``: the paper's three worlds × three methods, figures 1 and 3, and summary.md.
 
+A second part runs the same configurations for longer (:data:`HORIZON` trials, same seeds; the
+first trials of each run are the same as the main part's): the paper does not say how long its
+Figure 3 runs, and full-state learning on (c) converges only after about 300 trials.
+
 The output folder is checked and locked before the first run; everything is written into a
 temporary folder beside it, which replaces it in one atomic exchange when complete
 (:class:`~asf.experiments.Output`), so a failed reproduction leaves the output folder as it was
@@ -13,7 +17,7 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import attrs
 
@@ -22,11 +26,21 @@ from asf.experiments.parallel import RunsInterrupted, RunSpec, make_results, pre
 from asf.experiments.results import Results, RunRecord, write_results, write_text_atomic
 from asf.experiments.summary import METHOD_ORDER, summary_markdown
 
-__all__ = ["Reproduction", "reproduce_paper", "reproduce_specs"]
+__all__ = [
+    "HORIZON",
+    "Reproduction",
+    "horizon_folder",
+    "horizon_specs",
+    "reproduce_paper",
+    "reproduce_specs",
+]
 
 #: Worlds of Figure 1 (single-agent learning, agent 0): converging (a), not converging (b).
 FIGURE1_WORLDS = ("a", "b")
 
+
+#: Trials of the reproduction's second part (the paper's horizon question).
+HORIZON = 300
 
 #: Captions of the figures in summary.md.
 FIGURE_CAPTIONS = (
@@ -65,10 +79,13 @@ class Reproduction:
         The files in the output folder.
     results : dict
         ``(world, method) -> Results``, in the order of the specs.
+    horizon : dict
+        The same for the longer runs of the second part (empty without it).
     """
 
     files: list[Path]
     results: dict[tuple[str, str], Results]
+    horizon: dict[tuple[str, str], Results] = attrs.field(factory=dict)
 
 
 def reproduce_specs(
@@ -105,6 +122,53 @@ def reproduce_specs(
     ]
 
 
+def horizon_specs(specs: Sequence[RunSpec], n_trials: int = HORIZON) -> list[RunSpec]:
+    """The configurations of the second part: ``specs`` with ``n_trials`` trials, without
+    recorded signals (no figure of the second part uses them).
+
+    Raises
+    ------
+    ValueError
+        If ``n_trials`` is not more than the trials of every spec.
+    """
+    longest = max((s.n_trials for s in specs), default=0)
+    if not isinstance(n_trials, int) or isinstance(n_trials, bool) or n_trials <= longest:
+        raise ValueError(
+            f"the horizon must be a number of trials above the reproduction's {longest}; "
+            f"got {n_trials!r}"
+        )
+    return [attrs.evolve(s, n_trials=n_trials, record_signals=False) for s in specs]
+
+
+def _horizon_for(specs: Sequence[RunSpec], horizon: int | Literal["auto"] | None) -> int | None:
+    """The second part's trials for ``specs``: ``horizon`` itself, or for ``"auto"``
+    :data:`HORIZON` if that is more than ``specs``' trials (else ``None``, no second part)."""
+    if horizon != "auto":
+        return horizon
+    longest = max((s.n_trials for s in specs), default=0)
+    return HORIZON if HORIZON > longest else None
+
+
+def horizon_folder(n_trials: int) -> str:
+    """The subfolder of the output folder that holds the second part (``"300-trials"``): its
+    own results folder, so that :func:`~asf.experiments.load` reads either part alone."""
+    return f"{n_trials}-trials"
+
+
+def _horizon_name(spec: RunSpec) -> str:
+    """The results file of a second-part configuration, relative to the output folder."""
+    return f"{horizon_folder(spec.n_trials)}/results-{spec.world}-{spec.method_name}.json"
+
+
+def _horizon_caption(n_trials: int) -> tuple[str, str]:
+    """``(file name, caption)`` of the second part's Figure 3 (relative to the output folder)."""
+    return (
+        f"{horizon_folder(n_trials)}/figure3.png",
+        f"**Figure 3 at {n_trials} trials.** As Figure 3, for the same runs (same seeds) "
+        f"continued to {n_trials} trials.",
+    )
+
+
 def reproduce_paper(
     out: str | os.PathLike[str],
     specs: Sequence[RunSpec] | None = None,
@@ -115,11 +179,15 @@ def reproduce_paper(
     on_run: Callable[[int, RunRecord], None] | None = None,
     formats: Sequence[str] = ("png",),
     force: bool = False,
+    horizon: int | Literal["auto"] | None = "auto",
 ) -> Reproduction:
     """Run the paper's experiments and write every output into ``out``.
 
     Writes ``results-<world>-<method>.json`` for each configuration, ``figure1.png``,
-    ``figure3.png`` and ``summary.md``. Needs matplotlib (the ``plot`` extra).
+    ``figure3.png`` and ``summary.md``; with a ``horizon``, also the second part's
+    ``<horizon>-trials/results-<world>-<method>.json`` and ``<horizon>-trials/figure3.png``
+    (:func:`horizon_folder`), and its tables and claims in summary.md. Needs matplotlib (the
+    ``plot`` extra).
 
     Parameters
     ----------
@@ -139,6 +207,10 @@ def reproduce_paper(
         Formats of the figures, among ``"png"``, ``"svg"``, ``"pdf"``.
     force : bool, default False
         Replace an ``out`` that holds results already (otherwise refused before any run).
+    horizon : int, "auto" or None, default "auto"
+        Trials of the second part (:func:`horizon_specs`), more than ``specs``' trials;
+        ``None`` leaves it out; ``"auto"`` is :data:`HORIZON` when that is more than
+        ``specs``' trials and none otherwise.
 
     Returns
     -------
@@ -150,7 +222,7 @@ def reproduce_paper(
     PlotDependencyError
         If matplotlib is missing (checked before any run).
     ValueError, TypeError
-        If a configuration is invalid (checked before any run).
+        If a configuration or the horizon is invalid (checked before any run).
     RunsInterrupted
         On Ctrl-C: the results of every configuration that finished are in ``out``, those of
         the interrupted ones with their finished runs, marked ``"partial": true``; no figures
@@ -173,6 +245,11 @@ def reproduce_paper(
     for w in FIGURE1_WORLDS:
         if not specs[keys.index((w, "single"))].record_signals:
             raise ValueError(f"figure 1 needs the signals of single-agent runs on world {w}")
+    n_horizon = _horizon_for(specs, horizon)
+    longer = [] if n_horizon is None else horizon_specs(specs, n_horizon)
+    n_main = len(specs)
+    names = [f"results-{s.world}-{s.method_name}.json" for s in specs]
+    names += [_horizon_name(s) for s in longer]
     from asf.experiments.output import Output
 
     start = time.perf_counter()
@@ -181,25 +258,30 @@ def reproduce_paper(
     with Output(out, force=force) as o:
         tmp = o.tmp
         results: dict[tuple[str, str], Results] = {}
+        longer_results: dict[tuple[str, str], Results] = {}
         files: list[Path] = []
+        every = [*specs, *longer]
+        if longer:
+            (tmp / horizon_folder(longer[0].n_trials)).mkdir()
 
         def done(i: int, records: list[RunRecord]) -> None:
-            spec = specs[i]
+            spec = every[i]
             res = make_results(spec, records)
-            results[keys[i]] = res
-            files.append(write_results(tmp / f"results-{spec.world}-{spec.method_name}.json", res))
+            (results if i < n_main else longer_results)[keys[i % n_main]] = res
+            files.append(write_results(tmp / names[i], res))
             exp = sum(bool(r.expansions) for r in res.runs)
             total = sum(sum(r.steps_per_trial) for r in res.runs) / res.n_runs
             log(
-                f"world {spec.world}, {spec.method_name:6s}: {res.n_runs} runs, mean total steps "
-                f"{total:.0f}, expanded in {exp}, {time.perf_counter() - start:.1f} s"
+                f"world {spec.world}, {spec.method_name:6s}, {spec.n_trials} trials: "
+                f"{res.n_runs} runs, mean total steps {total:.0f}, expanded in {exp}, "
+                f"{time.perf_counter() - start:.1f} s"
             )
 
         try:
-            run_many(specs, workers, done, on_run)
+            run_many(every, workers, done, on_run)
         except RunsInterrupted as stop:
-            for i, (spec, recs) in enumerate(zip(specs, stop.records, strict=True)):
-                name = f"results-{spec.world}-{spec.method_name}.json"
+            for i, (spec, recs) in enumerate(zip(every, stop.records, strict=True)):
+                name = names[i]
                 if not recs or (stop.complete[i] and (tmp / name).exists()):
                     continue
                 # partial, or complete but interrupted before its file was written
@@ -210,19 +292,32 @@ def reproduce_paper(
             o.commit()
             raise
         ordered = {k: results[k] for k in keys}
+        ordered_longer = {k: longer_results[k] for k in keys} if longer else {}
         n_results = len(files)
         try:
             fig1 = plots.figure1({w: ordered[w, "single"] for w in FIGURE1_WORLDS})
             files += plots.save_figure(fig1, tmp / "figure1", list(formats))
             files += plots.save_figure(plots.figure3(ordered), tmp / "figure3", list(formats))
-            text = summary_markdown(ordered, command=command, figures=FIGURE_CAPTIONS)
+            horizon_figures: list[tuple[str, str]] = []
+            if longer:
+                name, caption = _horizon_caption(longer[0].n_trials)
+                fig = plots.figure3(ordered_longer)
+                files += plots.save_figure(fig, (tmp / name).with_suffix(""), list(formats))
+                horizon_figures.append((name, caption))
+            text = summary_markdown(
+                ordered,
+                command=command,
+                figures=FIGURE_CAPTIONS,
+                horizon=ordered_longer,
+                horizon_figures=horizon_figures,
+            )
             files.append(write_text_atomic(tmp / "summary.md", text))
         except KeyboardInterrupt:
             # Every run finished: keep the results files, drop the figures and the summary.
             for f in files[n_results:]:
                 f.unlink(missing_ok=True)
             o.commit()
-            records = [list(results[k].runs) for k in keys]
-            raise RunsInterrupted(records, [True] * len(keys)) from None
+            records = [list(r.runs) for r in (*ordered.values(), *ordered_longer.values())]
+            raise RunsInterrupted(records, [True] * len(records)) from None
         final = o.commit()
-        return Reproduction([final / f.name for f in files], ordered)
+        return Reproduction([final / f.relative_to(tmp) for f in files], ordered, ordered_longer)

@@ -171,10 +171,13 @@ class Claim:
         The claim, close to the paper's words.
     checks : list[Check]
         The tests of the claim; it holds if every one passes.
+    n_trials : int, optional
+        The trials of the runs it was checked on.
     """
 
     text: str
     checks: list[Check]
+    n_trials: int | None = None
 
     @property
     def verdict(self) -> str:
@@ -235,10 +238,11 @@ def check_claims(results: Mapping[tuple[str, str], Results]) -> list[Claim]:
 
     conflict = [w for w in ("b", "c") if have(w, "single", "full", "asf")]
     claims: list[Claim] = []
+    n_trials = max((s.n_trials for s in st.values()), default=None)
 
     def claim(text: str, checks: list[Check]) -> None:
         if checks:
-            claims.append(Claim(text, checks))
+            claims.append(Claim(text, checks, n_trials))
 
     checks = []
     if have("a", "single", "full"):
@@ -477,8 +481,14 @@ def summary_markdown(
     title: str | None = None,
     command: str = "",
     figures: Sequence[tuple[str, str]] = (),
+    horizon: Mapping[tuple[str, str], Results] | None = None,
+    horizon_figures: Sequence[tuple[str, str]] = (),
 ) -> str:
     """``summary.md``: a table per world, then each claim of section 4.2, held or not.
+
+    With ``horizon`` (the same configurations run longer), a second part follows: its tables,
+    figures, and each claim's verdict at both lengths; the deviations listed first then say how
+    each fares in the longer runs.
 
     Parameters
     ----------
@@ -490,6 +500,10 @@ def summary_markdown(
         The command that produced the results, quoted under the title.
     figures : sequence of (str, str)
         ``(file name, caption)`` of figures to show after the tables.
+    horizon : mapping, optional
+        ``(world, method) -> Results`` of the longer runs (the same keys, more trials).
+    horizon_figures : sequence of (str, str)
+        ``(file name, caption)`` of the second part's figures.
     """
     if not results:
         raise ValueError("no results to summarise")
@@ -548,7 +562,8 @@ def summary_markdown(
                 paper = f" [paper: {ch.paper}]" if ch.paper else ""
                 out.append(f"   - {mark} {ch.what}{paper}: {ch.numbers}")
             out.append("")
-        lines = _deviation_lines(claims)
+        longer = check_claims(horizon) if horizon else []
+        lines = _deviation_lines(claims, longer)
         if lines:  # the deviations first, in plain words, right under the title
             head = [
                 "**Where this reproduction departs from the paper:**",
@@ -558,11 +573,24 @@ def summary_markdown(
             ]
             at = 2 + (2 if command else 0)
             out[at:at] = head
+    if horizon:
+        out += _horizon_part(claims, horizon, horizon_figures)
     return "\n".join(out).rstrip() + "\n"
 
 
-def _deviation_lines(claims: Sequence[Claim]) -> list[str]:
-    """One plain sentence per failing check of a claim that is not held in full."""
+def _same_check(claims: Sequence[Claim], claim: Claim, check: Check) -> Check | None:
+    """The check of ``claims`` that tests what ``check`` of ``claim`` tests: the same claim, the
+    same place among its checks (``None``: none)."""
+    at = next((i for i, ch in enumerate(claim.checks) if ch is check), None)
+    for c in claims:
+        if c.text == claim.text and at is not None and len(c.checks) == len(claim.checks):
+            return c.checks[at]
+    return None
+
+
+def _deviation_lines(claims: Sequence[Claim], longer: Sequence[Claim] = ()) -> list[str]:
+    """One plain sentence per failing check of a claim that is not held in full, with how the
+    same check fares in the ``longer`` runs' claims."""
     out = []
     for c in claims:
         if c.verdict == HELD:
@@ -570,5 +598,72 @@ def _deviation_lines(claims: Sequence[Claim]) -> list[str]:
         for ch in c.checks:
             if not ch.passed:
                 text = ch.plain or f"{ch.what}: {ch.numbers}"
-                out.append(f"{text[0].upper()}{text[1:]} ({c.verdict}: *{c.text}*).")
+                line = f"{text[0].upper()}{text[1:]} ({c.verdict}: *{c.text}*)."
+                later = _same_check(longer, c, ch)
+                if later is not None:
+                    n = _n_trials(longer)
+                    fares = "passes" if later.passed else "still fails"
+                    line += f" At {n} trials: {later.numbers} ({fares})."
+                out.append(line)
+    return out
+
+
+def _n_trials(claims: Sequence[Claim]) -> int | None:
+    return claims[0].n_trials if claims else None
+
+
+def _horizon_part(
+    claims: Sequence[Claim],
+    horizon: Mapping[tuple[str, str], Results],
+    figures: Sequence[tuple[str, str]],
+) -> list[str]:
+    """The second part of summary.md: the longer runs' tables, figures and claims."""
+    stats = {k: config_stats(v) for k, v in horizon.items()}
+    first = next(iter(stats.values()))
+    n = first.n_trials
+    out = [
+        f"## The paper's horizon: the same runs continued to {n} trials",
+        "",
+        "The paper does not say how many trials its Figure 3 spans, and what it says of "
+        "full-state learning, whose table is 25–36 times larger, depends on it. The same "
+        f"configurations run here for {n} trials with the same seeds: each run's first trials "
+        "are the run above, as exploration decays with the trial number alone. Columns as "
+        f"above, the last {first.last_n} trials being trials {n - first.last_n + 1}–{n}.",
+        "",
+    ]
+    worlds: dict[str, dict[str, ConfigStats]] = {}
+    for (w, m), s in stats.items():
+        worlds.setdefault(w, {})[m] = s
+    for w, ws in worlds.items():
+        out += [f"### World {WORLD_TITLES.get(w, w)}, {n} trials", "", *_table(ws), ""]
+    for name, caption in figures:
+        out += [f"![{name}]({name})", "", caption, ""]
+    longer = check_claims(horizon)
+    if not longer:
+        return out
+    short = _n_trials(claims)
+    out += [
+        f"### The claims at {n} trials",
+        "",
+        f"| claim | {short} trials | {n} trials |",
+        "|---|---|---|",
+    ]
+    before = {c.text: c.verdict for c in claims}
+    for i, c in enumerate(longer, 1):
+        out.append(f"| {i}. {c.text} | {before.get(c.text, '–')} | **{c.verdict}** |")
+    out.append("")
+    changed = []
+    for c in longer:
+        for ch in c.checks:
+            was = _same_check(claims, c, ch)
+            if was is not None and was.passed != ch.passed:
+                mark = "✓" if ch.passed else "✗"
+                changed.append(
+                    f"- {mark} {ch.what}: {ch.numbers} (at {short} trials "
+                    f"{'✓' if was.passed else '✗'}: {was.numbers})"
+                )
+    if changed:
+        out += [f"Checks whose outcome differs at {n} trials:", "", *changed, ""]
+    else:
+        out += [f"Every check has the same outcome at {n} trials as at {short}.", ""]
     return out

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from asf import cli
-from asf.experiments import RunSpec, read_results
+from asf.experiments import RunSpec, load, read_results
 from asf.experiments import plots as plots_module
 from asf.experiments.plots import PlotDependencyError, figure1, require_matplotlib
 from asf.experiments.reproduce import reproduce_paper, reproduce_specs
@@ -17,6 +17,9 @@ PNG = b"\x89PNG\r\n\x1a\n"
 OUTPUTS = sorted(
     [f"results-{w}-{m}.json" for w in "abc" for m in ("single", "full", "asf")]
     + ["figure1.png", "figure3.png", "summary.md"]
+)
+HORIZON_OUTPUTS = sorted(
+    [f"results-{w}-{m}.json" for w in "abc" for m in ("single", "full", "asf")] + ["figure3.png"]
 )
 
 
@@ -29,10 +32,11 @@ def _main(argv: list[str]) -> int:
 
 def test_reproduce_writes_every_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "docs" / "results"
-    argv = ["reproduce", "--runs", "2", "--trials", "4", "--workers", "1", "--out", str(out)]
-    assert _main(argv) == 0
+    argv = ["reproduce", "--runs", "2", "--trials", "4", "--horizon", "8", "--workers", "1"]
+    assert _main([*argv, "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == OUTPUTS
+    assert sorted(p.name for p in out.iterdir()) == sorted([*OUTPUTS, "8-trials"])
+    assert sorted(p.name for p in (out / "8-trials").iterdir()) == HORIZON_OUTPUTS
     assert sorted(p.name for p in out.parent.iterdir()) == ["results"]  # no temporary folder
     for w in "abc":
         for m in ("single", "full", "asf"):
@@ -43,13 +47,74 @@ def test_reproduce_writes_every_output(tmp_path: Path, capsys: pytest.CaptureFix
             assert (res.runs[0].signals is not None) == (
                 m == "asf" or (m, w) in {("single", "a"), ("single", "b")}
             )
-    for fig in ("figure1.png", "figure3.png"):
+            # the second part: the same runs, continued
+            longer = read_results(out / "8-trials" / f"results-{w}-{m}.json")
+            assert (longer.world, longer.method, longer.n_runs) == (w, m, 2)
+            assert longer.params["n_trials"] == 8 and longer.runs[0].signals is None
+            for short, long in zip(res.runs, longer.runs, strict=True):
+                assert short.seed == long.seed
+                assert long.steps_per_trial[:4] == short.steps_per_trial
+    for fig in ("figure1.png", "figure3.png", "8-trials/figure3.png"):
         assert (out / fig).read_bytes().startswith(PNG)
     summary = (out / "summary.md").read_text(encoding="utf-8")
-    assert "`asf reproduce --runs 2 --trials 4 --workers 1 --out" in summary
-    assert summary.count("## World") == 3 and "## The claims of section 4.2" in summary
+    assert "`asf reproduce --runs 2 --trials 4 --horizon 8 --workers 1 --out" in summary
+    assert summary.count("\n## World") == 3 and "## The claims of section 4.2" in summary
     assert "![figure3.png](figure3.png)" in summary
+    assert "## The paper's horizon: the same runs continued to 8 trials" in summary
+    assert summary.count("\n### World") == 3 and "### The claims at 8 trials" in summary
+    assert "![8-trials/figure3.png](8-trials/figure3.png)" in summary
     assert "elapsed:" in printed and "claims of section 4.2:" in printed
+    assert "the same claims at 8 trials:" in printed
+    assert "then the same runs to 8 trials" in printed
+    assert "8-trials/results-c-asf.json" in printed and "8-trials/figure3.png" in printed
+    # each part is a results folder of its own
+    assert len(load(out)) == 9 * 2 * 4 and len(load(out / "8-trials")) == 9 * 2 * 8
+
+
+@pytest.mark.parametrize(
+    ("trials", "horizon", "expected"),
+    [(100, None, 300), (299, None, 300), (300, None, None), (400, None, None), (4, 0, None)],
+)
+def test_the_default_horizon_is_300_trials_unless_the_runs_are_that_long(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    trials: int,
+    horizon: int | None,
+    expected: int | None,
+) -> None:
+    from asf.experiments import reproduce as reproduce_module
+
+    planned: list[list[RunSpec]] = []
+
+    def no_runs(specs: list[RunSpec], *_a: object, **_k: object) -> None:
+        planned.append(list(specs))
+        raise RuntimeError("planned")
+
+    monkeypatch.setattr(reproduce_module, "run_many", no_runs)
+    argv = ["reproduce", "--runs", "1", "--trials", str(trials), "--out", str(tmp_path / "r")]
+    if horizon is not None:
+        argv += ["--horizon", str(horizon)]
+    with pytest.raises(RuntimeError, match="planned"):
+        cli.main(argv)
+    (specs,) = planned
+    assert [s.n_trials for s in specs[:9]] == [trials] * 9
+    assert [s.n_trials for s in specs[9:]] == ([expected] * 9 if expected else [])
+
+
+@pytest.mark.parametrize("horizon", ["4", "3"])
+def test_a_horizon_not_beyond_the_trials_is_refused_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], horizon: str
+) -> None:
+    out = tmp_path / "r"
+    argv = ["reproduce", "--runs", "1", "--trials", "4", "--horizon", horizon, "--out", str(out)]
+    assert _main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"--horizon {horizon}" in err and "above the reproduction's 4" in err
+    assert "0 leaves the second part out" in err
+    assert not out.exists()
+    with pytest.raises(ValueError, match="above the reproduction's 4; got 4"):
+        reproduce_paper(out, reproduce_specs(n_runs=1, n_trials=4), horizon=4)
+    assert not out.exists()
 
 
 def test_a_failed_reproduction_leaves_the_folder_as_it_was(
@@ -66,7 +131,7 @@ def test_a_failed_reproduction_leaves_the_folder_as_it_was(
     monkeypatch.setattr(plots_module, "figure3", broken)
     specs = reproduce_specs(n_runs=1, n_trials=2)
     with pytest.raises(RuntimeError, match="figure failed"):
-        reproduce_paper(out, specs, log=lambda _s: None, force=True)
+        reproduce_paper(out, specs, log=lambda _s: None, force=True, horizon=None)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.md"]
     assert (out / "summary.md").read_text(encoding="utf-8") == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
@@ -114,10 +179,13 @@ def test_ctrl_c_while_drawing_keeps_every_finished_result(
     out = tmp_path / "out"
     specs = reproduce_specs(n_runs=2, n_trials=3)
     with pytest.raises(RunsInterrupted) as stop:
-        reproduce_paper(out, specs)
-    assert stop.value.complete == [True] * len(specs)
-    names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(f"results-{s.world}-{s.method_name}.json" for s in specs)
+        reproduce_paper(out, specs, horizon=5)
+    assert stop.value.complete == [True] * 2 * len(specs)
+    names = sorted(str(p.relative_to(out)) for p in out.rglob("*.json"))
+    assert names == sorted(
+        [f"results-{s.world}-{s.method_name}.json" for s in specs]
+        + [f"5-trials/results-{s.world}-{s.method_name}.json" for s in specs]
+    )
     for name in names:
         res = read_results(out / name)
         assert not res.partial and res.n_runs == 2
@@ -147,8 +215,10 @@ def test_force_replaces_the_folder_whole(tmp_path: Path) -> None:
     out = tmp_path / "results"
     out.mkdir()
     (out / "notes.txt").write_text("mine", encoding="utf-8")
-    done = reproduce_paper(out, reproduce_specs(n_runs=1, n_trials=2), force=True)
+    done = reproduce_paper(out, reproduce_specs(n_runs=1, n_trials=2), force=True, horizon=3)
     names = sorted(p.name for p in out.iterdir())
-    assert "notes.txt" not in names and "summary.md" in names
-    assert sorted(p.name for p in done.files) == names
+    assert "notes.txt" not in names and "summary.md" in names and "3-trials" in names
+    assert sorted(str(p.relative_to(out)) for p in done.files) == sorted(
+        str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]

@@ -43,6 +43,7 @@ def _res(
     greedy: Callable[[int], int | None] = lambda r: 10,
     q: tuple[int, int] = (125, 125),
     q_end: Callable[[int], list[int]] | None = None,
+    trials: int = T,
 ) -> Results:
     runs = []
     for r in range(N):
@@ -51,7 +52,7 @@ def _res(
             RunRecord(
                 run=r,
                 seed=1000 + r,
-                steps_per_trial=[steps(r, k) for k in range(1, T + 1)],
+                steps_per_trial=[steps(r, k) for k in range(1, trials + 1)],
                 expansions=[] if t is None else [_exp(t)],
                 q_entries=q_end(r) if q_end else list(q),
                 greedy_steps=greedy(r),
@@ -63,7 +64,7 @@ def _res(
         layout_file=None,
         method=method,
         method_description="",
-        params={"n_trials": T, "greedy_cap": 100, "alpha": 0.3},
+        params={"n_trials": trials, "greedy_cap": 100, "alpha": 0.3},
         seed=0,
         seed_derivation="",
         env={"n_agents": 2},
@@ -72,18 +73,21 @@ def _res(
     )
 
 
-def _paper_like() -> dict[tuple[str, str], Results]:
+def _paper_like(trials: int = T) -> dict[tuple[str, str], Results]:
     """Results that behave as section 4.2 says."""
+    t = trials
     out = {
-        ("a", "single"): _res("a", "single", lambda r, k: 6 + (r % 2)),
-        ("a", "full"): _res("a", "full", lambda r, k: 9, q=(3125, 3125)),
-        ("a", "asf"): _res("a", "asf", lambda r, k: 6 + (r % 2)),
+        ("a", "single"): _res("a", "single", lambda r, k: 6 + (r % 2), trials=t),
+        ("a", "full"): _res("a", "full", lambda r, k: 9, q=(3125, 3125), trials=t),
+        ("a", "asf"): _res("a", "asf", lambda r, k: 6 + (r % 2), trials=t),
     }
     for w in ("b", "c"):
         out[w, "single"] = _res(
-            w, "single", lambda r, k: 50 if k % 2 else 150, greedy=lambda r: None
+            w, "single", lambda r, k: 50 if k % 2 else 150, greedy=lambda r: None, trials=t
         )
-        out[w, "full"] = _res(w, "full", lambda r, k: 100 if k < 20 else 14, q=(3125, 3125))
+        out[w, "full"] = _res(
+            w, "full", lambda r, k: 100 if k < 20 else 14, q=(3125, 3125), trials=t
+        )
         paper = {"b": 20, "c": 10}[w]  # the paper's switch: around trial 20 in (b), 10 in (c)
         out[w, "asf"] = _res(
             w,
@@ -91,6 +95,7 @@ def _paper_like() -> dict[tuple[str, str], Results]:
             lambda r, k: 30 if k < 12 else 12,
             first=lambda r, p=paper: p - 2 + r % 5,
             q_end=lambda r: [3125, 3125],
+            trials=t,
         )
     return out
 
@@ -258,3 +263,50 @@ def test_summary_markdown() -> None:
     res["a", "asf"] = _res("a", "asf", lambda r, k: 6, first=lambda r: 3)
     text = summary_markdown(res)
     assert "**not held**" in text and "✗ (a) ASF-Q expands in at most 1 of 25 runs" in text
+
+
+def _slow_full_on_c(trials: int, converged_by: int) -> Results:
+    """Full-state learning on (c) at 60 steps per trial until ``converged_by``, then 14."""
+    return _res(
+        "c", "full", lambda r, k: 60 if k < converged_by else 14, q=(3125, 3125), trials=trials
+    )
+
+
+def test_the_second_part_says_how_each_deviation_fares_in_the_longer_runs() -> None:
+    res = _paper_like()
+    res["c", "full"] = _slow_full_on_c(T, converged_by=1000)  # 60 vs ASF-Q's 12: +400 %
+    longer = _paper_like(3 * T)
+    longer["c", "full"] = _slow_full_on_c(3 * T, converged_by=100)  # 14 by then: +17 %
+    text = summary_markdown(res, horizon=longer, horizon_figures=[("g.png", "Longer.")])
+    head, rest = text.split("\n## World", 1)
+    assert "On (c) full-state learning is not slightly but much worse than ASF-Q after 60" in head
+    assert "At 180 trials: full 14.00, ASF-Q 12.00: full +17 % (passes)." in head
+    main, second = rest.split("## The paper's horizon: the same runs continued to 180 trials")
+    assert "g.png" not in main and "![g.png](g.png)\n\nLonger." in second
+    assert second.count("\n### World") == 3 and "last 20 trials being trials 161–180" in second
+    assert (
+        "| 3. On (b) and (c), full-state learning learns slightly worse policies than ASF-Q. "
+        "| held with a deviation | **held** |" in second
+    )
+    assert "| 1. Learning on the full state is very inefficient" in second
+    assert second.count("| held | **held** |") == 7
+    changed = second.split("Checks whose outcome differs at 180 trials:", 1)[1]
+    assert (
+        "- ✓ (c) full-state's mean over the last 20 trials at most 25 % above ASF-Q's "
+        "('slightly' worse): full 14.00, ASF-Q 12.00: full +17 % (at 60 trials ✗: full 60.00"
+        in changed
+    )
+
+
+def test_a_deviation_the_longer_runs_keep_is_said_to_still_fail() -> None:
+    res = _paper_like()
+    res["c", "full"] = _slow_full_on_c(T, converged_by=1000)
+    longer = _paper_like(2 * T)
+    longer["c", "full"] = _slow_full_on_c(2 * T, converged_by=1000)
+    text = summary_markdown(res, horizon=longer)
+    head = text.split("\n## World", 1)[0]
+    assert "At 120 trials: full 60.00, ASF-Q 12.00: full +400 % (still fails)." in head
+    assert "| held with a deviation | **held with a deviation** |" in text
+    assert "Every check has the same outcome at 120 trials as at 60." in text
+    without = summary_markdown(res)
+    assert "At 120 trials" not in without and "horizon" not in without
