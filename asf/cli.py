@@ -30,7 +30,14 @@ from typing import Any, Literal, NoReturn
 
 from asf._files import read_text_capped
 from asf._version import __version__
-from asf.envs import RULE_PRESETS, WORLD_NAMES, Layout, WorldFileError, read_world_file
+from asf.envs import (
+    RULE_PRESETS,
+    WORLD_NAMES,
+    Layout,
+    WorldFileError,
+    parse_rules,
+    read_world_file,
+)
 from asf.experiments.compare import result_file_name, write_finished
 from asf.experiments.experiment import ExperimentError, experiment_toml, load_experiment
 from asf.experiments.methods import (
@@ -98,6 +105,14 @@ MAX_INT = 2**63 - 1
 #: Default --budget: the most joint steps a command may plan, runs × (trials × max-steps +
 #: greedy-cap) summed over its configurations (at ~5 µs a step, about 14 hours on one core).
 BUDGET = 10_000_000_000
+
+
+def _rules_type(text: str) -> str:
+    try:
+        parse_rules(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _int_type(
@@ -377,10 +392,12 @@ def _add_world_options(p: argparse.ArgumentParser, *, required: bool = False) ->
     )
     p.add_argument(
         "--rules",
-        metavar="PRESET",
-        choices=sorted(RULE_PRESETS),
-        help="a rule preset in place of the grid world's own rules: "
-        + ", ".join(sorted(RULE_PRESETS)),
+        metavar="RULES",
+        type=_rules_type,
+        help="the grid world's rules: a preset ("
+        + ", ".join(sorted(RULE_PRESETS))
+        + ") in place of its own, KEY=VALUE overrides (goal_reward=100,stay=false), or both "
+        "(cq,collision_reward=-5)",
     )
     where.add_argument(
         "--env",

@@ -9,6 +9,7 @@ from asf.envs.gridworld import (
     RULE_PRESETS,
     GridWorld,
     Layout,
+    parse_rules,
 )
 from asf.envs.worldfile import (
     MAX_WORLD_FILE_BYTES,
@@ -55,6 +56,7 @@ __all__ = [
     "WorldFileError",
     "one_passage",
     "paper_world",
+    "parse_rules",
     "parse_world_file",
     "read_world_file",
     "to_world_file",

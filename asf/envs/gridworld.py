@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import textwrap
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -19,6 +20,7 @@ __all__ = [
     "RULE_PRESETS",
     "GridWorld",
     "Layout",
+    "parse_rules",
 ]
 
 #: Most cells (rows x columns, obstacles included) of a layout: 1,000,000, a 1000 x 1000 grid.
@@ -89,6 +91,86 @@ _DEFAULT_RULES: dict[str, object] = {
     "block_other_goals": True,
     "free_states": False,
 }
+
+
+#: Options of :class:`GridWorld` that are true or false, and those that are rewards.
+_BOOL_OPTIONS = ("stay", "swaps", "shared_goal", "block_other_goals", "free_states")
+_REWARD_OPTIONS = ("step_reward", "bump_reward", "collision_reward", "goal_reward", "wait_reward")
+
+
+def parse_rules(text: str) -> dict[str, object]:
+    """The :class:`GridWorld` options that a rules string stands for.
+
+    A rules string is a preset of :data:`RULE_PRESETS`, ``KEY=VALUE`` overrides, or a preset
+    followed by overrides, separated by commas: ``"cq"``, ``"goal_reward=100"``,
+    ``"cq,collision_reward=-5"``. Keys are :class:`GridWorld`'s rule options; values are numbers
+    for the rewards (``bump_reward=none``: the step reward), ``true`` or ``false`` for the
+    switches, ``revert`` or ``stay`` for ``collision``. This is what ``--rules`` and an
+    experiment or sweep file's ``rules`` take, so a rule can be a sweep axis.
+
+    Raises
+    ------
+    ValueError
+        Naming the item that is wrong and what is allowed.
+
+    Examples
+    --------
+    >>> parse_rules("goal_reward=100")
+    {'goal_reward': 100.0}
+    >>> parse_rules("cq,collision_reward=-5")["collision_reward"]
+    -5.0
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"rules must be a string, got {type(text).__name__}")
+    items = [item.strip() for item in text.split(",")]
+    out: dict[str, object] = {}
+    seen: set[str] = set()
+    for i, item in enumerate(items):
+        key, eq, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not eq:
+            if i == 0 and item in RULE_PRESETS:
+                out.update(RULE_PRESETS[item])
+                continue
+            where = "first item" if i == 0 else f"item {item!r}"
+            raise ValueError(
+                f"unknown rules {item!r} ({where} of {text!r}); allowed: a preset "
+                f"({', '.join(sorted(RULE_PRESETS))}) first, then KEY=VALUE with KEY among "
+                f"{', '.join(sorted(_DEFAULT_RULES))}"
+            )
+        if key not in _DEFAULT_RULES:
+            raise ValueError(
+                f"unknown rule {key!r} in rules {text!r}; allowed: "
+                f"{', '.join(sorted(_DEFAULT_RULES))}"
+            )
+        if key in seen:
+            raise ValueError(f"rule {key!r} given twice in rules {text!r}")
+        seen.add(key)
+        out[key] = _rule_value(key, value, text)
+    return out
+
+
+def _rule_value(key: str, value: str, text: str) -> object:
+    if key in _BOOL_OPTIONS:
+        if value.lower() not in ("true", "false"):
+            raise ValueError(f"rule {key} must be true or false, got {value!r} in rules {text!r}")
+        return value.lower() == "true"
+    if key in _REWARD_OPTIONS:
+        if key == "bump_reward" and value.lower() == "none":
+            return None
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not math.isfinite(number):
+            raise ValueError(f"rule {key} must be a finite number, got {value!r} in rules {text!r}")
+        return number
+    if value not in COLLISION_RULES:
+        raise ValueError(
+            f"rule {key} must be one of {', '.join(COLLISION_RULES)}, got {value!r} in rules "
+            f"{text!r}"
+        )
+    return value
 
 
 def _at(row: int, col: int) -> str:
@@ -464,7 +546,8 @@ class GridWorld(MultiAgentEnv):
         ASCII layout (see :meth:`Layout.parse`) or a :class:`Layout` (thin walls, shared goals
         and starts on goals need one: see :mod:`asf.envs.worldfile`).
     rules : str, optional
-        A preset of :data:`RULE_PRESETS`.
+        A preset of :data:`RULE_PRESETS`, ``KEY=VALUE`` overrides of the rule options, or both
+        (:func:`parse_rules`); the keyword options below override it.
     step_reward, collision_reward, goal_reward : float
         Rewards, defaults −1, −2, +10.
     bump_reward : float, optional
@@ -543,11 +626,7 @@ class GridWorld(MultiAgentEnv):
         }
         opts = dict(_DEFAULT_RULES)
         if rules is not None:
-            if rules not in RULE_PRESETS:
-                raise ValueError(
-                    f"unknown rules {rules!r}; allowed: {', '.join(sorted(RULE_PRESETS))}"
-                )
-            opts.update(RULE_PRESETS[rules])
+            opts.update(parse_rules(rules))
         opts.update({k: v for k, v in given.items() if v is not _UNSET})
         self.layout = layout if isinstance(layout, Layout) else Layout._parse(layout)
         for name in (

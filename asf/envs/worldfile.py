@@ -62,6 +62,7 @@ from asf.envs.gridworld import (
     GridWorld,
     Layout,
     _check_extent,
+    parse_rules,
 )
 
 __all__ = [
@@ -131,11 +132,16 @@ class WorldFile:
     def make_env(self, rules: str | None = None, **overrides: Any) -> GridWorld:
         """The :class:`~asf.envs.GridWorld` of this file.
 
-        ``rules``, a preset of :data:`~asf.envs.RULE_PRESETS`, replaces the file's own rules;
+        ``rules`` (:func:`~asf.envs.parse_rules`) that start with a preset of
+        :data:`~asf.envs.RULE_PRESETS` replace the file's own rules (then its overrides
+        apply); ``KEY=VALUE`` overrides alone change those options of the file's rules.
         ``overrides`` (keyword options of :class:`~asf.envs.GridWorld`) replace single options.
         """
         if rules is not None:
-            return GridWorld(self.layout, rules=rules, **overrides)
+            parsed = parse_rules(rules)
+            if rules.partition(",")[0].strip() in RULE_PRESETS:
+                return GridWorld(self.layout, rules=rules, **overrides)
+            return GridWorld(self.layout, **{**self.rules, **parsed, **overrides})
         return GridWorld(self.layout, **{**self.rules, **overrides})
 
 

@@ -36,7 +36,7 @@ from asf._validate import positive_int
 from asf._version import __version__
 from asf.agent import Agent
 from asf.detectors.base import ConvergenceDetector
-from asf.envs import RULE_PRESETS, GridWorld, parse_world_file, world
+from asf.envs import GridWorld, parse_rules, parse_world_file, world
 from asf.envs.base import MultiAgentEnv
 from asf.experiments.methods import Method, class_path, get_method, import_object
 from asf.experiments.results import Results, RunRecord, signal_columns
@@ -100,8 +100,8 @@ def _check_world(_inst: Any, _attr: Any, value: str | None) -> None:
 
 
 def _check_rules(_inst: Any, _attr: Any, value: str | None) -> None:
-    if value is not None and value not in RULE_PRESETS:
-        raise ValueError(f"unknown rules {value!r}; allowed: {', '.join(sorted(RULE_PRESETS))}")
+    if value is not None:
+        parse_rules(value)  # raises ValueError naming the item and what is allowed
 
 
 def _check_method(_inst: Any, _attr: Any, value: str | Method) -> None:
@@ -168,8 +168,9 @@ class RunSpec:
     world_file : str, optional
         Where ``world_text`` came from (recorded in the results only).
     rules : str, optional
-        A rule preset (:data:`asf.envs.RULE_PRESETS`) in place of the grid world's own rules;
-        not with ``env_factory``.
+        Rules of the grid world (:func:`asf.envs.parse_rules`): a preset of
+        :data:`asf.envs.RULE_PRESETS` in place of the world's own rules, ``KEY=VALUE``
+        overrides (``"goal_reward=100"``), or both; not with ``env_factory``.
     env_factory : str, optional
         ``"package.module:callable"`` returning the environment (see :func:`make_env`).
     env_kwargs : mapping, optional

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asf.envs import RULE_PRESETS, GridWorld, Layout, paper_world, world
+from asf.envs import RULE_PRESETS, GridWorld, Layout, paper_world, parse_rules, world
 from tests import hyp
 
 E, S, W, N, STAY = range(5)
@@ -254,3 +254,66 @@ def test_the_general_step_agrees_with_the_fast_one(
         assert general.trial_info() == fast.trial_info()
         if fast.done:
             break
+
+
+# -- rules strings: a preset, KEY=VALUE overrides, or both ------------------------------------
+
+
+def test_a_rules_string_is_a_preset_overrides_or_both() -> None:
+    assert parse_rules("default") == {}
+    assert parse_rules("cq") == RULE_PRESETS["cq"]
+    assert parse_rules("goal_reward=100") == {"goal_reward": 100.0}
+    assert parse_rules(" stay = false , collision=stay,bump_reward=none") == {
+        "stay": False,
+        "collision": "stay",
+        "bump_reward": None,
+    }
+    both = parse_rules("cq,collision_reward=-5")
+    assert both == {**RULE_PRESETS["cq"], "collision_reward": -5.0}
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("nope", "unknown rules 'nope' (first item of 'nope'); allowed: a preset (cq, default)"),
+        ("goal_reward=1,cq", "unknown rules 'cq' (item 'cq' of 'goal_reward=1,cq')"),
+        ("teleport=1", "unknown rule 'teleport' in rules 'teleport=1'; allowed: block_other"),
+        ("goal_reward=abc", "rule goal_reward must be a finite number, got 'abc'"),
+        ("goal_reward=inf", "rule goal_reward must be a finite number, got 'inf'"),
+        ("goal_reward=", "rule goal_reward must be a finite number, got ''"),
+        ("stay=1", "rule stay must be true or false, got '1'"),
+        ("collision=bounce", "rule collision must be one of revert, stay, got 'bounce'"),
+        ("goal_reward=1,goal_reward=2", "rule 'goal_reward' given twice"),
+        ("", "unknown rules ''"),
+    ],
+)
+def test_a_bad_rules_string_names_what_is_wrong(text: str, message: str) -> None:
+    with pytest.raises(ValueError) as info:
+        parse_rules(text)
+    assert message in str(info.value)
+    with pytest.raises(ValueError):
+        GridWorld("0.a", rules=text)
+
+
+@given(goal=st.integers(-1000, 1000), step=st.integers(-50, 50))
+@settings(max_examples=40, deadline=None)
+def test_overrides_change_those_options_and_no_other(goal: int, step: int) -> None:
+    env = world("b", rules=f"goal_reward={goal},step_reward={step}")
+    base = world("b")
+    assert env.goal_reward == goal and env.step_reward == step
+    assert env.bump_reward == step  # bump_reward None: the step reward
+    changed = {"goal_reward", "step_reward", "bump_reward"}
+    assert {k: v for k, v in env.rules().items() if k not in changed} == {
+        k: v for k, v in base.rules().items() if k not in changed
+    }
+
+
+def test_overrides_apply_on_top_of_a_peer_worlds_own_rules_and_a_preset_replaces_them() -> None:
+    isr = world("isr")
+    tweaked = world("isr", rules="collision_reward=-3")
+    assert tweaked.collision_reward == -3.0 and tweaked.stay is isr.stay is False
+    assert {k: v for k, v in tweaked.rules().items() if k != "collision_reward"} == {
+        k: v for k, v in isr.rules().items() if k != "collision_reward"
+    }
+    replaced = world("isr", rules="default,goal_reward=5")
+    assert replaced.stay is True and replaced.goal_reward == 5.0 and replaced.swaps is False

@@ -324,6 +324,27 @@ def test_run_a_peer_world_with_rules(tmp_path: Path) -> None:
     assert res.env["n_actions"] == [4, 4] and res.env["state_sizes"] == [21, 21]
 
 
+def test_run_with_rule_overrides_repeats_from_its_experiment_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    argv = ["run", "--world", "b", "--rules", "goal_reward=100", "--method", "single"]
+    assert _main([*argv, "--runs", "2", "--trials", "3", "--out", str(out)]) == 0
+    res = read_results(out / "results.json")
+    assert res.config["env"] == {"world": "b", "rules": "goal_reward=100"}
+    assert res.env["goal_reward"] == 100.0 and res.env["step_reward"] == -1.0
+    assert max(max(map(max, r.returns_per_trial or [])) for r in res.runs) > 50  # goal: 100
+    written = loads((out / "experiment.toml").read_text(encoding="utf-8"))
+    assert written["env"] == {"world": "b", "rules": "goal_reward=100"}
+    again = tmp_path / "again"
+    assert _main(["run", str(out / "experiment.toml"), "--out", str(again)]) == 0
+    assert (again / "results.json").read_bytes() == (out / "results.json").read_bytes()
+    capsys.readouterr()
+    assert _main([*argv[:4], "goal_reward=lots", *argv[5:], "--out", str(tmp_path / "x")]) == 2
+    assert "rule goal_reward must be a finite number, got 'lots'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
 def test_rules_not_with_env(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["run", "--env", "tests.cli_envs:corridor", "--rules", "cq", "--method", "single"]
     assert _main([*argv, "--out", str(tmp_path / "o")]) == 2
