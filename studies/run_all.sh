@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-2}
 STUDIES=(
-  detector/named detector/heldout detector/sensitivity detector/signals
+  detector/named detector/heldout detector/sensitivity detector/signals detector/plateau
   region/acceptance region/options region/window region/wscale region/contraction
   agentwise/measurements peers/compare
 )
@@ -19,6 +19,8 @@ for s in "${STUDIES[@]}"; do
 done
 timed python studies/detector/tables.py > sweeps/detector-tables.md
 timed python studies/detector/plot_signals.py
+timed python studies/detector/plot_plateau.py
+timed python studies/detector/window.py --moonshot --workers "$W" > sweeps/detector-window.md
 timed python studies/region/tables.py > sweeps/region-tables.md
 timed python studies/agentwise/tables.py > sweeps/agentwise-tables.md
 timed python studies/peers/tables.py > sweeps/peers-tables.md

@@ -1082,3 +1082,23 @@ def test_the_console_script_in_a_subprocess(tmp_path: Path) -> None:
     assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
     assert "lam must be in [0, 1], got 2.0" in bad.stderr
     assert not (tmp_path / "results").exists()
+
+
+def test_python_dash_m_asf_is_the_command_line(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "asf", "run", "--world", "a", "--method", "asf", "--lam", "2"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        stdin=subprocess.DEVNULL,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert done.stderr.startswith("asf run: error:") and "lam must be in [0, 1]" in done.stderr
+    listed = subprocess.run(
+        [sys.executable, "-m", "asf", "methods", "single"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert listed.returncode == 0 and listed.stdout.startswith("single")

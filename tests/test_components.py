@@ -57,8 +57,10 @@ EXPECTED: dict[type, list[tuple[str, Any, tuple[Any, ...] | None]]] = {
         ("w", 256, None),
         ("sigma", 16, None),
         ("tau", 0.1, None),
-        ("variant", "robust", ("robust", "paper")),
+        ("variant", "robust", ("robust", "paper", "plateau")),
         ("plateau_drop", 0.25, None),
+        ("trend_windows", 2, None),
+        ("plateau_level", 0.5, None),
     ],
     PerStateDeltaQDetector: [
         ("w", 128, None),

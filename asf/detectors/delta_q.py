@@ -25,6 +25,8 @@ VARIANTS: dict[str, str] = {
     "on the floor the mean has reached and the mean must stay above it for longer than one "
     "window (default)",
     "paper": "the literal reading of section 3.3, references from the first sample on",
+    "plateau": "after the mean's first fall, fire on a positive plateau: no downward trend of "
+    "log mean over trend_windows windows while every mean stays above plateau_level of the max",
 }
 
 
@@ -116,6 +118,35 @@ class DeltaQDetector(ConvergenceDetector):
        lifts the window mean for exactly ``w`` values -- at most ``sigma`` samples -- so no
        single burst can pass; a failure to converge keeps the mean up.
 
+    Decision rule, ``variant="plateau"`` (experimental, not the default): a test for the
+    paper's second failure case, "reach a positive plateau", instead of waiting for a rise.
+
+    1. The same warm-up as ``robust``: no decision before the mean has fallen to
+       ``(1 - plateau_drop)`` of its running maximum.
+    2. *Level*: each of the last ``L + 1`` window means, ``L = trend_windows · sigma`` samples
+       (``trend_windows`` windows), is at least ``plateau_level`` times the running maximum of
+       the mean: the level stays well above zero relative to the signal's own amplitude.
+    3. *No downward trend*: the least-squares slope of ``log mean`` over those ``L + 1`` samples
+       is ``>= 0``. A converging learner's ΔQ decays towards zero, geometrically at the end, so
+       its log-mean trends down; a learner that does not settle keeps a stationary, noisy level.
+
+    Both tests are ratios (to the maximum, or of logs with centred abscissae), so the rule does
+    not depend on the scale of ΔQ (the rewards, the learning rate): multiplying the ΔQ stream by
+    a constant does not change it up to rounding. A single burst in a converged tail cannot pass:
+    it stays in the window for ``w`` values (``sigma`` samples), while the level test spans
+    ``trend_windows · sigma + 1`` samples, some of them taken before the burst, on a mean near
+    zero, far below ``plateau_level`` of the maximum.
+
+    Measured (25 runs x 100 trials, paper parameters, w = 256): first expansion median trial
+    22 on (b) and 21 on (c) at goal reward +10 (``robust``: 31 and 35.5), greedy success 25/25
+    and 24/25; on worlds where the agents never meet, false expansions in 0-0.5 % of runs at +10
+    and 3-4 % at +100 on small worlds (``robust``: 0 % and 20-62 %), but about 15 % at both
+    rewards on large (up to 13 x 13) never-meet worlds, whose exploratory plateau lasts several
+    windows before ΔQ decays (``robust``: 1-3 % at +10, about 40 % at +100). The difference
+    ``d_k`` is computed and recorded as for every variant but does not enter the decision. Cost:
+    two bounded deques of ``L + 1`` values (means and their logarithms), ``O(L)`` work per
+    sample (amortised ``O(L / m)`` per value).
+
     Parameters
     ----------
     w : int, default 256
@@ -124,11 +155,17 @@ class DeltaQDetector(ConvergenceDetector):
         Samples per window; ``w`` must be divisible by it. Paper: 16.
     tau : float, default 0.1
         Relative width of the tolerance bands, in ``(0, 1)``. Paper: 0.1.
-    variant : {"robust", "paper"}, default "robust"
-        Decision rule (:data:`VARIANTS`); both use the same signals.
+    variant : {"robust", "paper", "plateau"}, default "robust"
+        Decision rule (:data:`VARIANTS`); all use the same signals.
     plateau_drop : float, default 0.25
-        ``robust`` only: relative fall of the window mean below its running maximum that ends the
-        warm-up, in ``(0, 1)``.
+        ``robust`` and ``plateau``: relative fall of the window mean below its running maximum
+        that ends the warm-up, in ``(0, 1)``.
+    trend_windows : int, default 2
+        ``plateau`` only: span of the level and trend tests, in windows (``trend_windows · sigma``
+        samples, plus one).
+    plateau_level : float, default 0.5
+        ``plateau`` only: lowest window mean, relative to its running maximum, that still counts
+        as a positive plateau, in ``(0, 1)``.
     record : bool, default False
         Keep every sample in :attr:`samples` (for plotting Figure 1).
 
@@ -187,13 +224,26 @@ class DeltaQDetector(ConvergenceDetector):
         "robust",
         validator=_check_variant,
         choices=tuple(VARIANTS),
-        help="decision rule: robust (default) or paper (the literal reading of section 3.3)",
+        help="decision rule: robust (default), paper (the literal reading of section 3.3) or "
+        "plateau (experimental: a positive plateau after the first fall)",
     )
     plateau_drop: float = param(
         0.25,
         validator=in_open("plateau_drop", 0.0, 1.0),
-        help="robust rule: no decision before the window mean fell this fraction below its "
-        "maximum, in (0, 1)",
+        help="robust and plateau rules: no decision before the window mean fell this fraction "
+        "below its maximum, in (0, 1)",
+    )
+    trend_windows: int = param(
+        2,
+        converter=as_int,
+        validator=positive_int("trend_windows", 1),
+        help="plateau rule: span of its level and trend tests, in windows",
+    )
+    plateau_level: float = param(
+        0.5,
+        validator=in_open("plateau_level", 0.0, 1.0),
+        help="plateau rule: lowest window mean, relative to its maximum, still on a plateau, "
+        "in (0, 1)",
     )
     record: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
     samples: list[DeltaQSample] = attrs.field(init=False, factory=list, repr=False)
@@ -206,6 +256,8 @@ class DeltaQDetector(ConvergenceDetector):
     _min_mean: float = attrs.field(init=False, default=math.inf, repr=False)
     _armed: bool = attrs.field(init=False, default=False, repr=False)
     _held: int = attrs.field(init=False, default=0, repr=False)
+    _logs: deque[float] = attrs.field(init=False, repr=False)
+    _lows: deque[float] = attrs.field(init=False, repr=False)
 
     def __attrs_post_init__(self) -> None:
         self.reset()
@@ -235,6 +287,9 @@ class DeltaQDetector(ConvergenceDetector):
         self._min_mean = math.inf
         self._armed = False
         self._held = 0
+        span = self.trend_windows * self.sigma + 1
+        self._logs = deque(maxlen=span)
+        self._lows = deque(maxlen=span)
         self.samples = []
 
     def state_dict(self) -> dict[str, Any]:
@@ -251,11 +306,11 @@ class DeltaQDetector(ConvergenceDetector):
             "armed": self._armed,
             "held": self._held,
             "samples": [[x.index, x.mean, x.diff, x.fired] for x in self.samples],
-        }
+        } | ({"trend": list(self._lows)} if self.variant == "plateau" else {})
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         keys = ("window", "means", "count", "next_sample", "max_mean", "max_diff", "min_mean")
-        st = fields(state, type(self).__name__, (*keys, "armed", "held", "samples"))
+        st = fields(state, type(self).__name__, (*keys, "armed", "held", "samples"), ("trend",))
         window = as_floats(st["window"], "window", max_length=self.w)
         means = as_floats(st["means"], "means", max_length=self.sigma + 1)
         samples = []
@@ -279,6 +334,9 @@ class DeltaQDetector(ConvergenceDetector):
         self._min_mean = as_float(st["min_mean"], "min_mean")
         self._armed = as_bool(st["armed"], "armed")
         self._held = _int(st["held"], "held")
+        trend = as_floats(st.get("trend", []), "trend", max_length=self._lows.maxlen)
+        for x in trend:
+            self._push_trend(x)
         self.samples = samples
 
     def observe(self, stats: UpdateStats) -> Verdict | None:
@@ -299,6 +357,8 @@ class DeltaQDetector(ConvergenceDetector):
         if mean > self._max_mean:
             self._max_mean = mean
         paper = self.variant == "paper"
+        if self.variant == "plateau":
+            return self._plateau_sample(mean)
         if not paper:
             if mean < self._min_mean:
                 self._min_mean = mean
@@ -335,4 +395,44 @@ class DeltaQDetector(ConvergenceDetector):
                 f"{self.tau * self._max_mean:.4g} for {self._held} samples, "
                 f"mean difference {diff:.3g} within ±τ·max {self.tau * self._max_diff:.3g}"
             )
+        return Verdict(None, self._count, reason)
+
+    def _push_trend(self, mean: float) -> None:
+        self._lows.append(mean)
+        self._logs.append(math.log(mean) if mean > 0.0 else -math.inf)
+
+    def _plateau_sample(self, mean: float) -> Verdict | None:
+        """The ``plateau`` rule at one sample (the mean is already in ``_means``, the maximum
+        updated)."""
+        means = self._means
+        if not self._armed and mean <= (1.0 - self.plateau_drop) * self._max_mean:
+            self._armed = True
+        self._push_trend(mean)
+        diff = math.nan
+        if len(means) == self.sigma + 1:
+            diff = mean_difference(means, self.sigma)
+            if abs(diff) > self._max_diff:
+                self._max_diff = abs(diff)
+        fired = False
+        slope = math.nan
+        lows = self._lows
+        if self._armed and len(lows) == lows.maxlen and self._max_mean > 0.0:
+            level = self.plateau_level * self._max_mean
+            if min(lows) >= level:
+                n = len(lows)
+                half = (n - 1) / 2.0
+                # least-squares slope of log mean per sample: sum((i - half) y) / sum((i - half)^2)
+                slope = sum((i - half) * y for i, y in enumerate(self._logs)) / (
+                    n * (n * n - 1) / 12.0
+                )
+                fired = slope >= 0.0
+        if self.record:
+            self.samples.append(DeltaQSample(self._count, mean, diff, fired))
+        if not fired:
+            return None
+        reason = (
+            f"mean ΔQ {mean:.4g} on a plateau: the last {len(lows)} means all above "
+            f"{self.plateau_level:g}·max {self.plateau_level * self._max_mean:.4g}, no downward "
+            f"trend of log mean (slope {slope:.3g} per sample >= 0)"
+        )
         return Verdict(None, self._count, reason)

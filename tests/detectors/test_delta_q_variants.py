@@ -105,9 +105,13 @@ def test_variants_share_the_signals(
     for s in stats:
         for d in dets:
             d.observe(s)
-    a, b = ([(x.index, x.mean, x.diff) for x in d.samples] for d in dets)
-    assert hyp.bits(v for row in a for v in row[1:]) == hyp.bits(v for row in b for v in row[1:])
-    assert [r[0] for r in a] == [r[0] for r in b]
+    first, *others = ([(x.index, x.mean, x.diff) for x in d.samples] for d in dets)
+    assert len(others) == len(VARIANTS) - 1 >= 2
+    for other in others:
+        assert hyp.bits(v for row in first for v in row[1:]) == hyp.bits(
+            v for row in other for v in row[1:]
+        )
+        assert [r[0] for r in first] == [r[0] for r in other]
 
 
 @settings(max_examples=40, deadline=None)
@@ -257,7 +261,7 @@ RULED = ("asf", "agentwise", "asf-contract")
 
 def test_default_variant_is_robust() -> None:
     assert DeltaQDetector().variant == "robust"
-    assert set(VARIANTS) == {"paper", "robust"}
+    assert set(VARIANTS) == {"paper", "robust", "plateau"}
     for method in RULED:
         assert get_method(method).resolve()["detector"] == "robust"
         assert [a.detector.variant for a in make_agents(world("b"), method)] == ["robust"] * 2

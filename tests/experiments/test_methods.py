@@ -94,6 +94,8 @@ LEGACY_DEFAULTS: dict[str, Any] = {
     "trace_cutoff": 1e-4,
     "detector": "robust",
     "plateau_drop": 0.25,
+    "trend_windows": 2,
+    "plateau_level": 0.5,
     "region_w": 128,
     "region_sigma": 16,
     "drift": 0.5,
@@ -170,7 +172,7 @@ def test_builtin_defaults_are_those_of_before() -> None:
 def test_each_method_exposes_only_what_it_uses() -> None:
     learning = ["alpha", "gamma", "lam", "trace", "watkins", "trace_cutoff", "initial"]
     learning += ["epsilon0", "schedule"]
-    delta_q = ["w", "sigma", "tau", "detector", "plateau_drop"]
+    delta_q = ["w", "sigma", "tau", "detector", "plateau_drop", "trend_windows", "plateau_level"]
     per_state = ["region_w", "region_sigma", "tau", "drift"]
     agentwise = [p.name for p in parameters(AgentwiseFocus)]
     assert agentwise[:3] == ["signal", "control_time", "min_df"]
@@ -884,7 +886,15 @@ def test_a_broken_entry_point_is_logged_and_left_out(
 
 # -- properties: parameter values reach the components ---------------------------------------
 
-DELTA_Q_DEFAULTS = {"w": 256, "sigma": 16, "tau": 0.1, "detector": "robust", "plateau_drop": 0.25}
+DELTA_Q_DEFAULTS = {
+    "w": 256,
+    "sigma": 16,
+    "tau": 0.1,
+    "detector": "robust",
+    "plateau_drop": 0.25,
+    "trend_windows": 2,
+    "plateau_level": 0.5,
+}
 open01 = st.floats(0.0, 1.0, exclude_min=True, exclude_max=True)
 
 
@@ -898,6 +908,8 @@ def delta_q_values(draw: st.DrawFn) -> dict[str, Any]:
         "tau": draw(open01),
         "detector": draw(st.sampled_from(list(VARIANTS))),
         "plateau_drop": draw(open01),
+        "trend_windows": draw(st.integers(1, 8)),
+        "plateau_level": draw(open01),
     }
     keys = draw(st.sets(st.sampled_from(sorted(full))))
     values = {k: full[k] for k in keys}
@@ -917,6 +929,7 @@ def test_any_valid_detector_values_build_exactly_those_detectors(
         assert type(det) is DeltaQDetector
         got = {"w": det.w, "sigma": det.sigma, "tau": det.tau, "detector": det.variant}
         got["plateau_drop"] = det.plateau_drop
+        got["trend_windows"], got["plateau_level"] = det.trend_windows, det.plateau_level
         assert got == want
     assert agents[0].detector is not agents[1].detector
 

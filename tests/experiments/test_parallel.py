@@ -43,6 +43,8 @@ ASF_DEFAULTS = {
     "tau": 0.1,
     "detector": "robust",
     "plateau_drop": 0.25,
+    "trend_windows": 2,
+    "plateau_level": 0.5,
     "alpha": 0.3,
     "gamma": 0.95,
     "lam": 0.5,
@@ -422,6 +424,8 @@ def test_results_record_the_full_resolved_configuration(tmp_path: Path) -> None:
         "tau": 0.1,
         "variant": "robust",  # the component's own name for the option "detector"
         "plateau_drop": 0.25,
+        "trend_windows": 2,
+        "plateau_level": 0.5,
     }
     assert components["learner"]["params"]["alpha"] == 0.3
     assert components["exploration"]["params"] == {"epsilon0": 0.3, "schedule": "paper"}
