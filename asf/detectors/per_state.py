@@ -87,7 +87,9 @@ def _check_drift(_inst: object, _attr: object, value: float | None) -> None:
         in_open_closed("drift", 0.0, 1.0)(None, None, value)
 
 
-@attrs.define(eq=False)
+# Parameters are validated at construction only: no attrs __setattr__ hook, whose Python-level
+# call would cost ~0.35 us on every observation's counter update (as DeltaQDetector).
+@attrs.define(eq=False, on_setattr=attrs.setters.NO_OP)
 class PerStateDeltaQDetector(ConvergenceDetector):
     """The paper's ΔQ analysis applied to the changes at each local state.
 

@@ -299,3 +299,14 @@ def test_conformance(kwargs: dict[str, object]) -> None:
 def test_validation(kwargs: dict[str, object], error: type[Exception], match: str) -> None:
     with pytest.raises(error, match=match):
         PerStateDeltaQDetector(**kwargs)  # type: ignore[arg-type]
+
+
+def test_the_per_observation_path_has_no_python_setattr_hook() -> None:
+    """The counters updated on every observation are plain attribute writes (an attrs
+    validating __setattr__ costs ~0.35 us each); parameters are validated at construction."""
+    from asf.detectors import DeltaQDetector
+
+    for cls in (PerStateDeltaQDetector, DeltaQDetector):
+        assert cls.__setattr__ is object.__setattr__, cls
+    with pytest.raises(ValueError, match="drift"):
+        PerStateDeltaQDetector(drift=2.0)
