@@ -802,7 +802,8 @@ def _evolve(spec: RunSpec, **changes: Any) -> RunSpec:
 
 def _prepare_all(specs: Sequence[RunSpec]) -> None:
     for spec in specs:
-        _checked(functools.partial(prepare, spec), f"invalid configuration ({spec.method_name})")
+        build = functools.partial(prepare, spec, remember=True)  # the header reuses its counts
+        _checked(build, f"invalid configuration ({spec.method_name})")
 
 
 def _progress(args: argparse.Namespace, specs: Sequence[RunSpec], desc: str) -> Progress:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import logging
 import math
 import multiprocessing
@@ -438,18 +439,48 @@ def _check_size(spec: RunSpec, env: MultiAgentEnv) -> None:
     )
 
 
-def prepare(spec: RunSpec) -> tuple[MultiAgentEnv, list[Agent]]:
+#: Q entries per agent of freshly built agents, per configuration (:func:`_build_key`), noted by
+#: ``prepare(spec, remember=True)``: a results header (:func:`make_results`) of a configuration
+#: validated in this process then needs no second build of its tables (a dense joint table of
+#: 10^6 keys takes a second or more per agent to build). At most this many are kept.
+_INITIAL_ENTRIES: dict[str, list[int]] = {}
+_INITIAL_ENTRIES_LIMIT = 4096
+
+
+def _build_key(spec: RunSpec) -> str:
+    """What the agents' construction depends on: environment, method, parameters, storage."""
+    config = spec.config()
+    key = {"env": config["env"], "method": config["method"], "params": config["params"]}
+    return json.dumps({**key, "storage": spec.storage}, sort_keys=True, default=str)
+
+
+def prepare(spec: RunSpec, *, remember: bool = False) -> tuple[MultiAgentEnv, list[Agent]]:
     """Build the environment and agents of ``spec`` (what every run starts from).
 
     Call it before launching runs: it raises the ``ValueError``/``TypeError`` that a bad
     configuration would raise in every run, and refuses dense tables too large for memory.
+    With ``remember=True`` the agents' initial Q entries are noted for the configuration's
+    results header (:func:`make_results`), which then builds no tables.
     """
     env = spec.make_env()
     _check_size(spec, env)
     agents = spec.method_obj.make_agents(env, spec.params, storage=spec.storage)
     if spec.record_signals:
         _attach_recorders(agents, spec, env)
+    if remember:
+        if len(_INITIAL_ENTRIES) >= _INITIAL_ENTRIES_LIMIT:
+            _INITIAL_ENTRIES.clear()
+        _INITIAL_ENTRIES[_build_key(spec)] = [ag.learner.table.n_entries for ag in agents]
     return env, agents
+
+
+def _initial_entries(spec: RunSpec) -> tuple[MultiAgentEnv, list[int]]:
+    """The environment of ``spec`` and its agents' initial Q entries, built only if not noted."""
+    noted = _INITIAL_ENTRIES.get(_build_key(spec)) if _INITIAL_ENTRIES else None
+    if noted is not None:
+        return spec.make_env(), list(noted)
+    env, agents = prepare(spec)
+    return env, [ag.learner.table.n_entries for ag in agents]
 
 
 def _greedy_dict(rec: TrialRecord | None) -> dict[str, Any] | None:
@@ -939,7 +970,7 @@ def make_results(spec: RunSpec, records: Sequence[RunRecord], *, partial: bool =
     With ``partial=True`` the records may be fewer than ``spec.n_runs`` (an interrupted
     command); the file says so.
     """
-    env, agents = prepare(spec)
+    env, initial = _initial_entries(spec)
     layout = env.layout.render() if isinstance(env, GridWorld) and env.layout.is_ascii else None
     info: dict[str, Any] = {
         "type": class_path(type(env)),
@@ -969,7 +1000,7 @@ def make_results(spec: RunSpec, records: Sequence[RunRecord], *, partial: bool =
         seed=spec.seed,
         seed_derivation=SEED_DERIVATION,
         env=info,
-        q_entries_initial=[ag.learner.table.n_entries for ag in agents],
+        q_entries_initial=initial,
         runs=list(records),
         config=spec.config(),
         partial=partial or len(records) != spec.n_runs,

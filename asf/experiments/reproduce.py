@@ -235,7 +235,7 @@ def reproduce_paper(
     plots.require_matplotlib()
     specs = list(specs) if specs is not None else reproduce_specs()
     for spec in specs:
-        prepare(spec)
+        prepare(spec, remember=True)
         if spec.world is None:
             raise ValueError("reproduce runs named worlds only")
     keys = [(spec.world or "", spec.method_name) for spec in specs]

@@ -322,7 +322,9 @@ def _expand(
                         checked[key] = None
                     exp = _experiment(one, base)
                     (spec,) = exp.specs()
-                    prepare(spec)  # values a method refuses only when it builds agents
+                    # values a method refuses only when it builds agents; the store's results
+                    # header of a new configuration reuses the counts noted here
+                    prepare(spec, remember=True)
                 except (ExperimentError, ValueError, TypeError) as exc:
                     raise SweepError(f"{_describe(env, name, params, run)}: {exc}") from None
                 out.append((spec, _coordinates(spec, env, params, run)))

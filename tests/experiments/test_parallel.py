@@ -574,3 +574,30 @@ def test_run_many_uses_no_more_workers_than_cpus(
         records = run_many([spec], 1000)
     assert used == [2] and records == run_many([spec], 1)
     assert "1000 workers asked for, 2 CPUs available" in caplog.text
+
+
+@pytest.mark.parametrize(
+    ("method", "storage", "params"),
+    [("full", "dense", {}), ("asf", "lazy", {}), ("region", "dense", {"radius": 0})],
+)
+def test_a_validated_configurations_header_builds_no_tables(
+    monkeypatch: pytest.MonkeyPatch, method: str, storage: str, params: dict[str, Any]
+) -> None:
+    spec = RunSpec(world="c", method=method, params=params, n_runs=2, n_trials=3, storage=storage)
+    fresh = make_results(spec, [])  # built, nothing noted
+    other = attrs.evolve(spec, n_trials=50)  # the same agents: run settings do not matter
+    prepare(spec, remember=True)
+    built: list[str] = []
+    real = QLambda.__attrs_post_init__
+
+    def counting(self: QLambda) -> None:
+        built.append("table")
+        real(self)
+
+    monkeypatch.setattr(QLambda, "__attrs_post_init__", counting)
+    assert make_results(spec, []).to_dict() == fresh.to_dict()
+    assert make_results(other, []).q_entries_initial == fresh.q_entries_initial
+    assert built == []
+    changed = attrs.evolve(spec, params={**params, "alpha": 0.5})  # not noted: built again
+    assert make_results(changed, []).q_entries_initial == fresh.q_entries_initial
+    assert built == ["table", "table"]
