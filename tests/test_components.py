@@ -57,9 +57,9 @@ EXPECTED: dict[type, list[tuple[str, Any, tuple[Any, ...] | None]]] = {
         ("w", 256, None),
         ("sigma", 16, None),
         ("tau", 0.1, None),
-        ("variant", "robust", ("robust", "paper", "plateau")),
+        ("variant", "robust", ("robust", "paper", "plateau", "gated")),
         ("plateau_drop", 0.25, None),
-        ("trend_windows", 2, None),
+        ("trend_windows", 1.25, None),
         ("plateau_level", 0.5, None),
     ],
     PerStateDeltaQDetector: [

@@ -27,6 +27,8 @@ VARIANTS: dict[str, str] = {
     "paper": "the literal reading of section 3.3, references from the first sample on",
     "plateau": "after the mean's first fall, fire on a positive plateau: no downward trend of "
     "log mean over trend_windows windows while every mean stays above plateau_level of the max",
+    "gated": "the plateau test, once some (state, action) of the agent has been paid two "
+    "different rewards: a sign that something outside its own state moves its outcomes",
 }
 
 
@@ -68,6 +70,27 @@ class DeltaQSample:
 def _check_sigma(inst: DeltaQDetector, _attr: object, sigma: int) -> None:
     if inst.w % sigma:
         raise ValueError(f"w must be divisible by sigma, got w={inst.w}, sigma={sigma}")
+
+
+def _windows(value: Any) -> Any:
+    """An integer number of windows as a float (``2`` and ``2.0`` are the same setting)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def _check_trend_windows(inst: DeltaQDetector, _attr: object, value: object) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise ValueError(f"trend_windows must be a positive number of windows, got {value!r}")
+    if round(value * inst.sigma) < 1:
+        raise ValueError(
+            f"trend_windows x sigma must be at least one sample, got {value!r} x {inst.sigma}"
+        )
 
 
 def _check_variant(_inst: object, _attr: object, variant: object) -> None:
@@ -123,9 +146,10 @@ class DeltaQDetector(ConvergenceDetector):
 
     1. The same warm-up as ``robust``: no decision before the mean has fallen to
        ``(1 - plateau_drop)`` of its running maximum.
-    2. *Level*: each of the last ``L + 1`` window means, ``L = trend_windows · sigma`` samples
-       (``trend_windows`` windows), is at least ``plateau_level`` times the running maximum of
-       the mean: the level stays well above zero relative to the signal's own amplitude.
+    2. *Level*: each of the last ``L + 1`` window means, ``L = round(trend_windows · sigma)``
+       samples (``trend_windows`` windows), is at least ``plateau_level`` times the running
+       maximum of the mean: the level stays well above zero relative to the signal's own
+       amplitude.
     3. *No downward trend*: the least-squares slope of ``log mean`` over those ``L + 1`` samples
        is ``>= 0``. A converging learner's ΔQ decays towards zero, geometrically at the end, so
        its log-mean trends down; a learner that does not settle keeps a stationary, noisy level.
@@ -137,15 +161,35 @@ class DeltaQDetector(ConvergenceDetector):
     ``trend_windows · sigma + 1`` samples, some of them taken before the burst, on a mean near
     zero, far below ``plateau_level`` of the maximum.
 
-    Measured (25 runs x 100 trials, paper parameters, w = 256): first expansion median trial
-    22 on (b) and 21 on (c) at goal reward +10 (``robust``: 31 and 35.5), greedy success 25/25
-    and 24/25; on worlds where the agents never meet, false expansions in 0-0.5 % of runs at +10
-    and 3-4 % at +100 on small worlds (``robust``: 0 % and 20-62 %), but about 15 % at both
-    rewards on large (up to 13 x 13) never-meet worlds, whose exploratory plateau lasts several
-    windows before ΔQ decays (``robust``: 1-3 % at +10, about 40 % at +100). The difference
+    Measured with ``trend_windows = 2`` (25 runs x 100 trials, paper parameters, w = 256):
+    first expansion median trial 22 on (b) and 21 on (c) at goal reward +10 (``robust``: 31
+    and 35.5), greedy success 25/25 and 24/25; on worlds where the agents never meet, false
+    expansions in 0-0.5 % of runs at +10 and 3-4 % at +100 on small worlds (``robust``: 0 %
+    and 20-62 %), but about 15 % at both rewards on large (up to 13 x 13) never-meet worlds,
+    whose exploratory plateau lasts several windows before ΔQ decays (``robust``: 1-3 % at +10,
+    about 40 % at +100). The difference
     ``d_k`` is computed and recorded as for every variant but does not enter the decision. Cost:
     two bounded deques of ``L + 1`` values (means and their logarithms), ``O(L)`` work per
     sample (amortised ``O(L / m)`` per value).
+
+    Decision rule, ``variant="gated"``: the plateau test, gated by a *reward-consistency test*:
+    it fires only once some ``(key, action)`` of the agent has been paid, at two of its updates,
+    two different rewards (the update's :class:`~asf.stats.UpdateStats` ``key``, ``action`` and
+    ``reward``; updates that changed nothing are skipped, as for ΔQ). An agent alone in a
+    deterministic world is paid the same reward for the same state and action every time; a
+    different one means that something outside its own state -- another agent, in a collision --
+    changed the outcome, which is what a larger focus can learn (CQ-learning's reward test asks
+    the same question with statistics). ΔQ cannot tell a large table's exploratory plateau from
+    a non-convergence plateau; the gate can, so the plateau test may be short:
+    ``trend_windows = 1.25`` (20 samples). Scale-free as the plateau rule (rewards are compared
+    for equality only). In a world with random rewards the gate opens at once and the rule is
+    the plain plateau test. Memory: the last reward of every ``(key, action)`` updated, at most
+    the Q-table's entries; reset with the rest (after an expansion the keys change meaning).
+    docs/detector.md measures it: first expansion median trial 20 on (b) and 12 on (c), no false
+    expansion on any never-meet world measured, held-out ones included, at goal rewards +10
+    and +100; but on larger passage worlds it switches in trial 3-5, when the values one leap
+    copies are still exploratory, and greedy success falls (passage-7x7 19/25, passage-9x9 1/25,
+    against the robust rule's 24 and 21), so it is not the default.
 
     Parameters
     ----------
@@ -155,17 +199,17 @@ class DeltaQDetector(ConvergenceDetector):
         Samples per window; ``w`` must be divisible by it. Paper: 16.
     tau : float, default 0.1
         Relative width of the tolerance bands, in ``(0, 1)``. Paper: 0.1.
-    variant : {"robust", "paper", "plateau"}, default "robust"
+    variant : {"robust", "paper", "plateau", "gated"}, default "robust"
         Decision rule (:data:`VARIANTS`); all use the same signals.
     plateau_drop : float, default 0.25
-        ``robust`` and ``plateau``: relative fall of the window mean below its running maximum
-        that ends the warm-up, in ``(0, 1)``.
-    trend_windows : int, default 2
-        ``plateau`` only: span of the level and trend tests, in windows (``trend_windows · sigma``
-        samples, plus one).
+        ``robust``, ``plateau`` and ``gated``: relative fall of the window mean below its running
+        maximum that ends the warm-up, in ``(0, 1)``.
+    trend_windows : float, default 1.25
+        ``plateau`` and ``gated``: span of the level and trend tests, in windows
+        (``round(trend_windows · sigma)`` samples, plus one; at least one sample).
     plateau_level : float, default 0.5
-        ``plateau`` only: lowest window mean, relative to its running maximum, that still counts
-        as a positive plateau, in ``(0, 1)``.
+        ``plateau`` and ``gated``: lowest window mean, relative to its running maximum, that
+        still counts as a positive plateau, in ``(0, 1)``.
     record : bool, default False
         Keep every sample in :attr:`samples` (for plotting Figure 1).
 
@@ -224,26 +268,28 @@ class DeltaQDetector(ConvergenceDetector):
         "robust",
         validator=_check_variant,
         choices=tuple(VARIANTS),
-        help="decision rule: robust (default), paper (the literal reading of section 3.3) or "
-        "plateau (experimental: a positive plateau after the first fall)",
+        help="decision rule: robust (no decision before the mean's fall, a floor-centred band "
+        "held for a window), paper (the literal reading of section 3.3), plateau (a positive "
+        "plateau after the first fall) or gated (the plateau test once a state-action was "
+        "paid two different rewards)",
     )
     plateau_drop: float = param(
         0.25,
         validator=in_open("plateau_drop", 0.0, 1.0),
-        help="robust and plateau rules: no decision before the window mean fell this fraction "
-        "below its maximum, in (0, 1)",
+        help="robust, plateau and gated rules: no decision before the window mean fell this "
+        "fraction below its maximum, in (0, 1)",
     )
-    trend_windows: int = param(
-        2,
-        converter=as_int,
-        validator=positive_int("trend_windows", 1),
-        help="plateau rule: span of its level and trend tests, in windows",
+    trend_windows: float = param(
+        1.25,
+        converter=_windows,
+        validator=_check_trend_windows,
+        help="plateau and gated rules: span of their level and trend tests, in windows (> 0)",
     )
     plateau_level: float = param(
         0.5,
         validator=in_open("plateau_level", 0.0, 1.0),
-        help="plateau rule: lowest window mean, relative to its maximum, still on a plateau, "
-        "in (0, 1)",
+        help="plateau and gated rules: lowest window mean, relative to its maximum, still on a "
+        "plateau, in (0, 1)",
     )
     record: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
     samples: list[DeltaQSample] = attrs.field(init=False, factory=list, repr=False)
@@ -258,6 +304,9 @@ class DeltaQDetector(ConvergenceDetector):
     _held: int = attrs.field(init=False, default=0, repr=False)
     _logs: deque[float] = attrs.field(init=False, repr=False)
     _lows: deque[float] = attrs.field(init=False, repr=False)
+    _gated: bool = attrs.field(init=False, default=False, repr=False)
+    _rewards: dict[tuple[int, int], float] = attrs.field(init=False, factory=dict, repr=False)
+    _inconsistent: int = attrs.field(init=False, default=0, repr=False)
 
     def __attrs_post_init__(self) -> None:
         self.reset()
@@ -287,9 +336,12 @@ class DeltaQDetector(ConvergenceDetector):
         self._min_mean = math.inf
         self._armed = False
         self._held = 0
-        span = self.trend_windows * self.sigma + 1
+        span = round(self.trend_windows * self.sigma) + 1
         self._logs = deque(maxlen=span)
         self._lows = deque(maxlen=span)
+        self._gated = self.variant == "gated"
+        self._rewards = {}
+        self._inconsistent = 0
         self.samples = []
 
     def state_dict(self) -> dict[str, Any]:
@@ -306,11 +358,26 @@ class DeltaQDetector(ConvergenceDetector):
             "armed": self._armed,
             "held": self._held,
             "samples": [[x.index, x.mean, x.diff, x.fired] for x in self.samples],
-        } | ({"trend": list(self._lows)} if self.variant == "plateau" else {})
+        } | self._rule_state()
+
+    def _rule_state(self) -> dict[str, Any]:
+        """What the plateau and gated rules keep besides the common state."""
+        out: dict[str, Any] = {}
+        if self.variant in ("plateau", "gated"):
+            out["trend"] = list(self._lows)
+        if self._gated:
+            out["rewards"] = [[k, a, r] for (k, a), r in self._rewards.items()]
+            out["inconsistent"] = self._inconsistent
+        return out
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         keys = ("window", "means", "count", "next_sample", "max_mean", "max_diff", "min_mean")
-        st = fields(state, type(self).__name__, (*keys, "armed", "held", "samples"), ("trend",))
+        st = fields(
+            state,
+            type(self).__name__,
+            (*keys, "armed", "held", "samples"),
+            ("trend", "rewards", "inconsistent"),
+        )
         window = as_floats(st["window"], "window", max_length=self.w)
         means = as_floats(st["means"], "means", max_length=self.sigma + 1)
         samples = []
@@ -337,12 +404,22 @@ class DeltaQDetector(ConvergenceDetector):
         trend = as_floats(st.get("trend", []), "trend", max_length=self._lows.maxlen)
         for x in trend:
             self._push_trend(x)
+        for i, row in enumerate(as_list(st.get("rewards", []), "rewards")):
+            key, action, reward = as_list(row, f"rewards[{i}]", 3)
+            self._rewards[_int(key, "key"), _int(action, "action")] = as_float(reward, "reward")
+        self._inconsistent = _int(st.get("inconsistent", 0), "inconsistent")
         self.samples = samples
 
     def observe(self, stats: UpdateStats) -> Verdict | None:
         n = stats[1]
         if not n:
             return None
+        if self._gated:
+            pair = (stats.key, stats.action)
+            last = self._rewards.get(pair)
+            if last is not None and last != stats.reward:
+                self._inconsistent += 1
+            self._rewards[pair] = stats.reward
         self._window.append(stats[0] / n)
         self._count += 1
         if self._count != self._next_sample:
@@ -357,7 +434,7 @@ class DeltaQDetector(ConvergenceDetector):
         if mean > self._max_mean:
             self._max_mean = mean
         paper = self.variant == "paper"
-        if self.variant == "plateau":
+        if self.variant in ("plateau", "gated"):
             return self._plateau_sample(mean)
         if not paper:
             if mean < self._min_mean:
@@ -402,8 +479,8 @@ class DeltaQDetector(ConvergenceDetector):
         self._logs.append(math.log(mean) if mean > 0.0 else -math.inf)
 
     def _plateau_sample(self, mean: float) -> Verdict | None:
-        """The ``plateau`` rule at one sample (the mean is already in ``_means``, the maximum
-        updated)."""
+        """The ``plateau`` and ``gated`` rules at one sample (the mean is already in ``_means``,
+        the maximum updated)."""
         means = self._means
         if not self._armed and mean <= (1.0 - self.plateau_drop) * self._max_mean:
             self._armed = True
@@ -416,7 +493,8 @@ class DeltaQDetector(ConvergenceDetector):
         fired = False
         slope = math.nan
         lows = self._lows
-        if self._armed and len(lows) == lows.maxlen and self._max_mean > 0.0:
+        gate_open = not self._gated or self._inconsistent > 0
+        if gate_open and self._armed and len(lows) == lows.maxlen and self._max_mean > 0.0:
             level = self.plateau_level * self._max_mean
             if min(lows) >= level:
                 n = len(lows)
@@ -435,4 +513,6 @@ class DeltaQDetector(ConvergenceDetector):
             f"{self.plateau_level:g}·max {self.plateau_level * self._max_mean:.4g}, no downward "
             f"trend of log mean (slope {slope:.3g} per sample >= 0)"
         )
+        if self._gated:
+            reason += f"; {self._inconsistent} update(s) paid differently for the same state-action"
         return Verdict(None, self._count, reason)

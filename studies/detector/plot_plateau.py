@@ -2,9 +2,9 @@
 
 Reads ``sweeps/detector-plateau`` (``asf sweep studies/detector/plateau.toml --out
 sweeps/detector-plateau``: single-agent learning watched by ASF-Q's detector with the robust and
-the plateau rule, signals recorded, goal rewards +10 and +100) and plots, for agent 0 of run 0 of
+the gated rule, signals recorded, goal rewards +10 and +100) and plots, for agent 0 of run 0 of
 each panel (no run picked), the window mean of ΔQ (eq. 3.5) against the trial, its running
-floor, the robust rule's band ``floor + τ·max``, the plateau rule's level ``plateau_level·max``,
+floor, the robust rule's band ``floor + τ·max``, the gated rule's level ``plateau_level·max``,
 and the samples at which each rule's test passed (the detectors' own ``fired`` flags). Writes
 ``docs/_static/detector-plateau.png``::
 
@@ -13,9 +13,9 @@ and the samples at which each rule's test passed (the detectors' own ``fired`` f
 On (b) and (c) the mean falls onto a plateau within the first trials and stays there; the
 floor under it keeps sinking slowly, so the robust band rises with it and the robust rule fires
 only once noise lifts the mean a tenth of the maximum above a floor that has stopped sinking.
-The plateau rule tests the plateau itself. On a world where the agents never meet the mean
-decays; under a goal reward of +100 the discovery of the goal's value makes late rises that
-outlast a window.
+The gated rule tests the plateau itself, once a state-action was paid two different rewards.
+On a world where the agents never meet the mean decays; under a goal reward of +100 the
+discovery of the goal's value makes late rises that outlast a window.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def main() -> None:
     fig, axes = plt.subplots(2, 2, figsize=(10.0, 6.6), constrained_layout=True)
     for ax, (world, rules, title, paper) in zip(axes.flat, PANELS, strict=True):
         rob, params = data[(world, rules, "robust")]
-        plat, _ = data[(world, rules, "plateau")]
+        plat, _ = data[(world, rules, "gated")]
         trial = np.asarray(rob["trial"])
         mean = np.asarray(rob["mean"], dtype=float)
         assert np.array_equal(mean, np.asarray(plat["mean"], dtype=float)), "same signals"
@@ -80,7 +80,9 @@ def main() -> None:
         ax.plot(trial, mean, color="k", lw=1.1, label="window mean of ΔQ")
         ax.plot(trial, floor, color="0.5", lw=0.9, ls=":", label="running floor (lowest mean)")
         ax.plot(trial, floor + tau * top, color="tab:red", lw=0.9, ls="--", label="robust band")
-        ax.plot(trial, level * top, color="tab:green", lw=0.9, ls="--", label="plateau level")
+        ax.plot(
+            trial, level * top, color="tab:green", lw=0.9, ls="--", label="gated: plateau level"
+        )
         r_f = np.asarray(rob["fired"], dtype=bool)
         p_f = np.asarray(plat["fired"], dtype=bool)
         ax.plot(trial[r_f], mean[r_f], "x", ms=5, color="tab:red", label="robust rule fires")
@@ -91,13 +93,13 @@ def main() -> None:
             ms=4,
             mfc="none",
             color="tab:green",
-            label="plateau rule fires",
+            label="gated rule fires",
         )
         if paper is not None:
             ax.axvline(paper, color="tab:purple", lw=0.9, ls=":")
-            ax.text(paper, mean.max() * 1.02, f" paper: ~{paper}", color="tab:purple", fontsize=8)
+            ax.text(paper, mean.max() * 0.93, f" paper: ~{paper}", color="tab:purple", fontsize=8)
         fr, fp = first_trial(trial, r_f), first_trial(trial, p_f)
-        ax.set_title(f"{title}: first fires robust {fr or '–'}, plateau {fp or '–'}", fontsize=9)
+        ax.set_title(f"{title}: first fires robust {fr or '–'}, gated {fp or '–'}", fontsize=9)
         ax.set_xscale("log")
         ax.set_xlim(1, 100)
         ax.set_ylim(bottom=0)
@@ -106,7 +108,7 @@ def main() -> None:
     axes.flat[2].legend(fontsize=7, loc="upper right")
     fig.suptitle(
         f"Agent {AGENT}, run {RUN}, single-agent learning (w = 256, σ = 16, τ = 0.1, "
-        "plateau level 0.5, span 2 windows)",
+        "plateau level 0.5, span 1.25 windows)",
         fontsize=10,
     )
     fig.savefig(args.out, dpi=110)

@@ -14,7 +14,8 @@ once per reward scale of the sweep. ``--no-run`` only reads the folder.
 and prints the false-expansion rates of each rule on its four sets of never-meet worlds (5 x 5
 to 13 x 13) at both reward scales, then each rule against the issue's goal: a switch by trial
 22 on (b) and 15 on (c) (median first expansion, w = 256, goal +10), at most 5 % false
-expansions on every set at both scales, and greedy success at least 24/25 on (b) and (c).
+expansions on every set at both scales, greedy success at least 24/25 on (b) and (c), and on
+each named passage world of the moonshot sweep at least the robust rule's (or 24/25).
 
 Each cell is what ``asf run`` gives for the same configuration, e.g. the robust rule at w = 192
 with a goal reward of +100 on (b)::
@@ -25,6 +26,7 @@ with a goal reward of +100 on (b)::
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -55,7 +57,7 @@ SETS = {
 }
 CONFLICT = ("b", "c")
 #: Decision rules in the order of the table (others after them, in order of appearance).
-ORDER = ("paper", "robust")
+ORDER = ("paper", "robust", "plateau", "gated")
 
 
 def cells(df: pd.DataFrame) -> dict[tuple[str, int, str], dict[str, Any]]:
@@ -142,9 +144,56 @@ def _set_of(layout: str) -> str:
     return "heldout" if folder.startswith("heldout-") else folder
 
 
+def _never_meet(df: pd.DataFrame) -> pd.DataFrame:
+    """The moonshot sweep's never-meet part (its layout files)."""
+    return df[df["layout"].notna()] if "layout" in df else df.iloc[:0]
+
+
+def _passages(df: pd.DataFrame) -> pd.DataFrame:
+    """The moonshot sweep's conflict part (the named passage worlds)."""
+    return df[df["layout"].isna()] if "layout" in df else df
+
+
+def passage_greedy(df: pd.DataFrame) -> dict[tuple[str, str], dict[str, tuple[int, int, Any]]]:
+    """``(rule, rules) -> world -> (greedy successes, runs, median first expansion)`` on the
+    moonshot sweep's passage worlds."""
+    df = _passages(df)
+    rule = df["params"].map(lambda p: p["detector"])
+    out: dict[tuple[str, str], dict[str, tuple[int, int, Any]]] = {}
+    for (r, sc, world), g in df.groupby([rule, df["rules"], df["world"]], sort=False):
+        out.setdefault((str(r), str(sc)), {})[str(world)] = (
+            int(g["greedy_ok"].sum()),
+            len(g),
+            median(g["first_expansion"]),
+        )
+    return out
+
+
+def passage_table(df: pd.DataFrame) -> list[str]:
+    """Greedy successes (median first expansion) per rule and reward scale on each passage
+    world."""
+    got = passage_greedy(df)
+    if not got:
+        return []
+    worlds = list(dict.fromkeys(w for per in got.values() for w in per))
+    head = ["rule", "rewards", *worlds]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in _rules_in_order(got):
+        for (r2, sc), per in got.items():
+            if r2 != r:
+                continue
+            row = [r, _scale_label(sc)]
+            for w in worlds:
+                ok, n, med = per.get(w, (0, 0, None))
+                row.append(f"{ok}/{n} ({fmt(med)})")
+            lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
 def false_rates(df: pd.DataFrame) -> dict[tuple[str, str, str], tuple[int, int, str]]:
     """``(rule, rules, set) -> (runs that expanded, runs, worst world "name e/n")`` over the
     moonshot sweep's never-meet worlds."""
+    df = _never_meet(df)
     rule = df["params"].map(lambda p: p["detector"])
     group = df["layout"].map(_set_of)
     out = {}
@@ -178,6 +227,7 @@ def moonshot_table(df: pd.DataFrame) -> list[str]:
 
 
 def _n_worlds(df: pd.DataFrame, which: str) -> int:
+    df = _never_meet(df)
     return int(df.loc[df["layout"].map(_set_of) == which, "world"].nunique())
 
 
@@ -185,6 +235,7 @@ def goal_check(window: pd.DataFrame, moon: pd.DataFrame, w: int = 256) -> list[s
     """Each rule at window ``w`` against the issue's goal, one line per rule."""
     got = cells(window)
     rates = false_rates(moon)
+    kept = passage_greedy(moon)
     out = []
     for (r, win, sc), c in got.items():
         if win != w or sc != "goal_reward=10":
@@ -212,10 +263,36 @@ def goal_check(window: pd.DataFrame, moon: pd.DataFrame, w: int = 256) -> list[s
             f"worst false-expansion rate {100 * worst[0]:.1f} % ({worst[1]}; goal ≤ 5 %) "
             f"{'✓' if good else '✗'}"
         )
+        mine = kept.get((r, "goal_reward=10"), {})
+        base = kept.get(("robust", "goal_reward=10"), {})
+        lost = [
+            f"{w} {mine[w][0]}/{mine[w][1]} (robust {base[w][0]})"
+            for w in mine
+            if w in base and mine[w][0] < min(base[w][0], GOAL_GREEDY)
+        ]
+        ok &= not lost
+        parts.append(
+            "greedy kept on the passage worlds (at least robust's, or 24/25) "
+            + ("✓" if not lost else "✗: " + ", ".join(lost))
+        )
         out.append(
             f"- `{r}`: {'meets the goal' if ok else 'does not meet the goal'}: " + ", ".join(parts)
         )
     return out
+
+
+def of_sweep(df: pd.DataFrame, sweep: Path) -> pd.DataFrame:
+    """The rows of the configurations of the sweep file ``sweep`` only (a folder keeps the
+    configurations of earlier versions of the file too)."""
+    from asf.experiments import load_sweep
+
+    cwd = Path.cwd()
+    try:
+        os.chdir(ROOT)  # the sweep files name study methods as studies.methods:NAME
+        keys = set(load_sweep(sweep).keys)
+    finally:
+        os.chdir(cwd)
+    return df[df["config"].isin(keys)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -230,12 +307,14 @@ def main(argv: list[str] | None = None) -> int:
         for sweep, folder in todo:
             cmd = [sys.executable, "-m", "asf", "sweep", str(sweep), "--out", str(folder)]
             subprocess.run([*cmd, "--workers", str(args.workers), "-q"], check=True, cwd=ROOT)
-    window = runs(args.out)
+    window = of_sweep(runs(args.out), SWEEP)
     print("\n".join(table(window)))
     if args.moonshot:
-        moon = runs(MOONSHOT_FOLDER)
+        moon = of_sweep(runs(MOONSHOT_FOLDER), MOONSHOT)
         print()
         print("\n".join(moonshot_table(moon)))
+        print()
+        print("\n".join(passage_table(moon)))
         print()
         print("\n".join(goal_check(window, moon)))
     return 0

@@ -257,11 +257,9 @@ def test_reason_names_the_floor() -> None:
 
 #: The methods whose ΔQ detector's rule is the option ``detector``.
 RULED = ("asf", "agentwise", "asf-contract")
-
-
 def test_default_variant_is_robust() -> None:
     assert DeltaQDetector().variant == "robust"
-    assert set(VARIANTS) == {"paper", "robust", "plateau"}
+    assert set(VARIANTS) == {"paper", "robust", "plateau", "gated"}
     for method in RULED:
         assert get_method(method).resolve()["detector"] == "robust"
         assert [a.detector.variant for a in make_agents(world("b"), method)] == ["robust"] * 2

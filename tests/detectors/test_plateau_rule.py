@@ -11,7 +11,7 @@ evaluation of that definition, by behaviour on hand-built signals, for invarianc
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytest
@@ -30,7 +30,9 @@ def feed(det: DeltaQDetector, values: Sequence[float]) -> list[int]:
 
 
 def small(**kw: object) -> DeltaQDetector:
-    return DeltaQDetector(w=32, sigma=4, variant="plateau", **kw)  # type: ignore[arg-type]
+    """The plateau rule on a small window, over two windows unless ``kw`` says otherwise."""
+    kw = {"variant": "plateau", "trend_windows": 2.0, **kw}
+    return DeltaQDetector(w=32, sigma=4, **kw)  # type: ignore[arg-type]
 
 
 def plateau_reference(
@@ -62,8 +64,8 @@ def fall_then_plateau(level: float = 0.6, n_high: int = 200, n_low: int = 800) -
     return [abs(x) for x in np.concatenate([high, low])]
 
 
-def test_listed_and_not_default() -> None:
-    assert "plateau" in VARIANTS
+def test_listed_and_not_the_class_default() -> None:
+    assert "plateau" in VARIANTS and "gated" in VARIANTS
     assert DeltaQDetector().variant == "robust"
 
 
@@ -213,8 +215,145 @@ def test_reset_forgets() -> None:
 
 
 @pytest.mark.parametrize(
-    "bad", [{"plateau_level": 0.0}, {"plateau_level": 1.0}, {"trend_windows": 0}]
+    "bad",
+    [
+        {"plateau_level": 0.0},
+        {"plateau_level": 1.0},
+        {"trend_windows": 0},
+        {"trend_windows": -1.0},
+        {"trend_windows": float("nan")},
+        {"trend_windows": True},
+        {"trend_windows": 0.01},  # less than one sample of 16
+    ],
 )
 def test_parameters_validated(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         DeltaQDetector(variant="plateau", **bad)  # type: ignore[arg-type]
+
+
+# -- the gated rule: the plateau test, once a state-action was paid two different rewards ------
+
+
+def gated(**kw: object) -> DeltaQDetector:
+    return small(variant="gated", **kw)
+
+
+def feed_paid(
+    det: DeltaQDetector, values: Sequence[float], pay: Callable[[int], tuple[int, int, float]]
+) -> list[int]:
+    """Feed ΔQ values with ``(key, action, reward) = pay(t)``; the value counts that fired."""
+    fired = []
+    for t, x in enumerate(values, 1):
+        key, action, reward = pay(t)
+        stats = UpdateStats(x, 1, key=key, action=action, reward=reward)
+        if det.observe(stats) is not None:
+            fired.append(t)
+    return fired
+
+
+def consistent(t: int) -> tuple[int, int, float]:
+    """Every (key, action) always paid the same: -1 per step, +10 at key 0."""
+    key, action = t % 7, t % 3
+    return key, action, 10.0 if key == 0 else -1.0
+
+
+def test_gated_is_silent_while_every_state_action_is_paid_the_same() -> None:
+    values = fall_then_plateau()
+    assert feed_paid(small(), values, consistent)  # the plateau test alone fires
+    assert feed_paid(gated(), values, consistent) == []
+
+
+def test_gated_fires_on_the_plateau_once_one_payment_differed() -> None:
+    values = fall_then_plateau()
+    plain = feed_paid(small(), values, consistent)
+
+    def once(t: int) -> tuple[int, int, float]:  # one collision, early
+        key, action, reward = consistent(t)
+        return (key, action, -2.0) if t == 50 and (key, action) != (0, 0) else (key, action, reward)
+
+    assert 50 % 7 != 0  # the collision's state-action was paid -1 before
+    assert feed_paid(gated(), values, once) == plain
+    det = gated()
+    feed_paid(det, values, once)
+    assert det.state_dict()["inconsistent"] == 2  # paid -2 once, then -1 again
+
+
+def test_gated_counts_a_difference_only_for_the_same_state_and_action() -> None:
+    def distinct(t: int) -> tuple[int, int, float]:  # each state-action paid once: no repeat
+        return t, 0, float(t % 5)
+
+    assert feed_paid(gated(), fall_then_plateau(), distinct) == []
+
+    def by_action(t: int) -> tuple[int, int, float]:  # same key, rewards differ by action only
+        return 3, t % 2, -1.0 if t % 2 else -2.0
+
+    assert feed_paid(gated(), fall_then_plateau(), by_action) == []
+
+
+def test_gated_skips_updates_that_changed_nothing() -> None:
+    det = gated()
+    det.observe(UpdateStats(0.5, 1, key=1, action=0, reward=-1.0))
+    det.observe(UpdateStats(0.0, 0, key=1, action=0, reward=-2.0))  # no ΔQ value: not seen
+    det.observe(UpdateStats(0.5, 1, key=1, action=0, reward=-1.0))
+    assert det.state_dict()["inconsistent"] == 0 and det.count == 2
+
+
+@pytest.mark.parametrize("cut", [150, 333, 600])
+def test_gated_state_dict_round_trip_mid_stream(cut: int) -> None:
+    values = fall_then_plateau(n_low=1200)
+
+    def pay(t: int) -> tuple[int, int, float]:
+        key, action, reward = consistent(t)
+        return (key, action, -2.0) if t in (400, 401) and key else (key, action, reward)
+
+    whole = gated()
+    want = [t for t in feed_paid(whole, values, pay) if t > cut]
+    first = gated()
+    feed_paid(first, values[:cut], pay)
+    state = first.state_dict()
+    assert {"trend", "rewards", "inconsistent"} <= set(state)
+    second = gated()
+    second.load_state_dict(state)
+    got = [t + cut for t in feed_paid(second, values[cut:], lambda t: pay(t + cut))]
+    assert got == want and want
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    values=hyp.delta_q_values(max_segments=6, max_len=900),
+    collide=st.integers(1, 900),
+    scale=st.sampled_from([0.1, 1.0, 100.0]),
+)
+def test_gated_is_the_plateau_test_from_the_first_differing_payment_on(
+    values: list[float], collide: int, scale: float
+) -> None:
+    """Exactly the plateau rule's verdicts at or after the first differing payment, none
+    before: the gate compares rewards for equality only, so their scale cannot matter."""
+
+    def pay(t: int) -> tuple[int, int, float]:
+        key, action, reward = consistent(t)
+        return key, action, scale * (-2.0 if t == collide else reward)
+
+    plain = feed_paid(small(), values, pay)  # the same span as gated()
+    opened = next((t for t in range(2, len(values) + 1) if t >= collide and _differs(t, pay)), None)
+    want = [] if opened is None else [t for t in plain if t >= opened]
+    assert feed_paid(gated(), values, pay) == want
+
+
+def _differs(t: int, pay: Callable[[int], tuple[int, int, float]]) -> bool:
+    """Whether update ``t`` pays its (key, action) differently from that pair's last update."""
+    key, action, reward = pay(t)
+    for u in range(t - 1, 0, -1):
+        k, a, r = pay(u)
+        if (k, a) == (key, action):
+            return r != reward
+    return False
+
+
+def test_gated_reset_forgets_the_payments() -> None:
+    det = gated()
+    det.observe(UpdateStats(0.5, 1, key=1, action=0, reward=-1.0))
+    det.observe(UpdateStats(0.5, 1, key=1, action=0, reward=-2.0))
+    assert det.state_dict()["inconsistent"] == 1
+    det.reset()
+    assert det.state_dict()["inconsistent"] == 0 and det.state_dict()["rewards"] == []

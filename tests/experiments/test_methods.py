@@ -94,7 +94,7 @@ LEGACY_DEFAULTS: dict[str, Any] = {
     "trace_cutoff": 1e-4,
     "detector": "robust",
     "plateau_drop": 0.25,
-    "trend_windows": 2,
+    "trend_windows": 1.25,
     "plateau_level": 0.5,
     "region_w": 128,
     "region_sigma": 16,
@@ -892,7 +892,7 @@ DELTA_Q_DEFAULTS = {
     "tau": 0.1,
     "detector": "robust",
     "plateau_drop": 0.25,
-    "trend_windows": 2,
+    "trend_windows": 1.25,
     "plateau_level": 0.5,
 }
 open01 = st.floats(0.0, 1.0, exclude_min=True, exclude_max=True)
