@@ -50,6 +50,7 @@ from asf.experiments.methods import (
 )
 from asf.experiments.output import Output, OutputError, OutputLockedError, check_out
 from asf.experiments.parallel import (
+    ENGINES,
     MAX_RUNS,
     MAX_STEPS,
     MAX_TRIALS,
@@ -57,6 +58,7 @@ from asf.experiments.parallel import (
     RunsInterrupted,
     RunSpec,
     available_cpus,
+    engine_reason,
     make_results,
     prepare,
 )
@@ -266,6 +268,17 @@ def _reject_unused(
 # --- shared options --------------------------------------------------------------------------
 
 
+def _add_engine_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="auto",
+        help="compiled: the compiled engine (the fast extra, numba), refused if a part has no "
+        "compiled counterpart; python: the Python path; auto (default): compiled where every "
+        "part can be, else Python. The records are the same bit for bit",
+    )
+
+
 def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument(
         "--runs",
@@ -313,6 +326,7 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument(
         "--storage", choices=STORAGES, default=None, help="Q-table backend (default: dense)"
     )
+    _add_engine_option(p)
     p.add_argument(
         "--force",
         action="store_true",
@@ -800,10 +814,23 @@ def _evolve(spec: RunSpec, **changes: Any) -> RunSpec:
     return attrs.evolve(spec, **changes)
 
 
-def _prepare_all(specs: Sequence[RunSpec]) -> None:
+def _prepare_all(specs: Sequence[RunSpec], args: argparse.Namespace) -> list[RunSpec]:
+    """Every spec built once (bad values fail here) and given ``--engine``; with ``--engine
+    compiled``, a part without a compiled counterpart is a usage error naming it."""
+    out = []
     for spec in specs:
+        spec = _evolve(spec, engine=args.engine)
         build = functools.partial(prepare, spec, remember=True)  # the header reuses its counts
-        _checked(build, f"invalid configuration ({spec.method_name})")
+        env, agents = _checked(build, f"invalid configuration ({spec.method_name})")
+        if spec.engine == "compiled":
+            reason = engine_reason(spec, env, agents)
+            if reason is not None:
+                raise UsageError(
+                    f"--engine compiled: {reason} ({spec.method_name}; --engine auto runs it on "
+                    "the Python path)"
+                )
+        out.append(spec)
+    return out
 
 
 def _progress(args: argparse.Namespace, specs: Sequence[RunSpec], desc: str) -> Progress:
@@ -867,7 +894,7 @@ def _cmd_run(args: argparse.Namespace, methods: list[Method], experiment: Any) -
     names = [m for m, _p in experiment.methods] if experiment is not None else [args.method]
     specs, name = _specs(args, methods, experiment, names)
     _check_budget(args, specs)
-    _prepare_all(specs)
+    specs = _prepare_all(specs, args)
     label = specs[0].method_name if len(specs) == 1 else "methods"
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
     out = Path(args.out if args.out is not None else f"results/{name}-{safe}")
@@ -943,7 +970,7 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
     if len({s.method_name for s in specs}) != len(specs):
         raise UsageError("each method can be compared once")
     _check_budget(args, specs)
-    _prepare_all(specs)
+    specs = _prepare_all(specs, args)
     out = Path(args.out if args.out is not None else f"results/compare-{name}")
     _check_out(out, args.force)
     workers = _workers(args)
@@ -1011,7 +1038,8 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
         f"--horizon {args.horizon} (0 leaves the second part out)",
     )
     _check_budget(args, [*specs, *longer])
-    _prepare_all(specs)
+    specs = _prepare_all(specs, args)
+    longer = [_evolve(s, engine=args.engine) for s in longer]
     out = Path(args.out if args.out is not None else "results/reproduce")
     _check_out(out, args.force)
     workers = _workers(args)
@@ -1168,8 +1196,27 @@ def _add_sweep_parser(sub: Any) -> None:
         action="store_false",
         help="no short timing runs for the estimate",
     )
+    _add_engine_option(sw)
     sw.add_argument("-q", "--quiet", action="store_true", help="no plan and no progress line")
     sw.add_argument("-v", "--verbose", action="store_true", help="log what happens (stderr)")
+
+
+def _sweep_on_engine(sweep: Any, engine: str) -> Any:
+    """``sweep`` with every configuration on ``engine`` (the engine is not part of a
+    configuration's hash); with ``compiled``, a configuration that cannot is a usage error."""
+    import attrs
+
+    specs = tuple(_evolve(spec, engine=engine) for spec in sweep.specs)
+    if engine == "compiled":
+        for spec in specs:
+            env, agents = prepare(spec)
+            reason = engine_reason(spec, env, agents)
+            if reason is not None:
+                raise UsageError(
+                    f"--engine compiled: {reason} ({spec.method_name}; --engine auto runs it on "
+                    "the Python path)"
+                )
+    return attrs.evolve(sweep, specs=specs, keys=sweep.keys)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -1190,6 +1237,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(_one_line(exc)) from None
     except OSError as exc:
         raise UsageError(f"cannot read sweep file {path!r}: {exc.strerror or exc}") from None
+    sweep = _sweep_on_engine(sweep, args.engine)
     out = (
         args.out
         if args.out is not None

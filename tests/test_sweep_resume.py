@@ -54,7 +54,10 @@ def reference(sweep_file: Path, tmp_path_factory: pytest.TempPathFactory) -> dic
 
 
 def command(sweep_file: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "asf.cli", "sweep", str(sweep_file), "--out", str(out)]
+    # the Python path: the compiled engine would finish before the stops (the records are the
+    # same on either engine, so resume is tested as well on one)
+    cmd = [sys.executable, "-m", "asf.cli", "sweep", str(sweep_file), "--out", str(out)]
+    return [*cmd, "--engine", "python"]
 
 
 def done_runs(out: Path) -> int:

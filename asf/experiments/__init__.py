@@ -38,10 +38,12 @@ from asf.experiments.methods import (
 from asf.experiments.output import Output, OutputError, OutputLockedError, check_out
 from asf.experiments.parallel import (
     DENSE_LIMIT,
+    ENGINES,
     SEED_DERIVATION,
     RunsInterrupted,
     RunSpec,
     SignalRecorder,
+    engine_reason,
     make_env,
     make_results,
     prepare,
@@ -136,7 +138,15 @@ __all__ += ["CSVLogger", "Callback", "RunResult", "TrialRecord", "run_trials"]
 __all__ += ["RunsInterrupted", "make_env"]
 __all__ += ["FORMAT", "FORMAT_VERSION", "SIGNAL_COLUMNS", "Results", "ResultsFormatError"]
 __all__ += ["RunRecord", "read_results", "validate_results", "write_results"]
-__all__ += ["DENSE_LIMIT", "SEED_DERIVATION", "RunSpec", "SignalRecorder", "make_results"]
+__all__ += [
+    "DENSE_LIMIT",
+    "ENGINES",
+    "SEED_DERIVATION",
+    "RunSpec",
+    "SignalRecorder",
+    "engine_reason",
+    "make_results",
+]
 __all__ += ["prepare", "run_many", "run_one", "run_seed"]
 __all__ += [
     "HORIZON",

@@ -47,10 +47,12 @@ from asf.stats import UpdateStats, Verdict
 
 __all__ = [
     "DENSE_LIMIT",
+    "ENGINES",
     "SEED_DERIVATION",
     "RunSpec",
     "RunsInterrupted",
     "SignalRecorder",
+    "engine_reason",
     "make_env",
     "make_results",
     "prepare",
@@ -112,6 +114,15 @@ def _check_method(_inst: Any, _attr: Any, value: str | Method) -> None:
 def _check_storage(_inst: Any, _attr: Any, value: str) -> None:
     if value not in STORAGES:
         raise ValueError(f"unknown storage {value!r}; allowed: {', '.join(STORAGES)}")
+
+
+#: Engines a run can take (:attr:`RunSpec.engine`).
+ENGINES = ("auto", "python", "compiled")
+
+
+def _check_engine(_inst: Any, _attr: Any, value: str) -> None:
+    if value not in ENGINES:
+        raise ValueError(f"unknown engine {value!r}; allowed: {', '.join(ENGINES)}")
 
 
 def _dict(value: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -193,6 +204,14 @@ class RunSpec:
         Q-table backend.
     record_signals : bool, default False
         Record every agent's ΔQ detector signals (see :class:`SignalRecorder`).
+    engine : {"auto", "python", "compiled"}, default "auto"
+        Which engine runs the trials (:mod:`asf.engine`): ``"compiled"`` when every part of the
+        run has a compiled counterpart (a run that has not raises ``NotCompilable`` naming the
+        part), ``"python"`` always the Python path, ``"auto"`` the compiled engine when it can
+        and the Python path otherwise (saying why at DEBUG level on the ``asf.engine`` logger).
+        The records are the same bit for bit, so the engine is not part of the configuration:
+        it is in neither :meth:`config` nor the results, and specs differing only in it are
+        equal.
     """
 
     world: str | None = attrs.field(default=None, validator=_check_world)
@@ -212,6 +231,7 @@ class RunSpec:
     greedy_cap: int = attrs.field(default=100, validator=positive_int("greedy_cap", 1, MAX_STEPS))
     storage: str = attrs.field(default="dense", validator=_check_storage)
     record_signals: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
+    engine: str = attrs.field(default="auto", validator=_check_engine, eq=False)
 
     def __attrs_post_init__(self) -> None:
         given = [
@@ -495,19 +515,59 @@ def _greedy_dict(rec: TrialRecord | None) -> dict[str, Any] | None:
     }
 
 
+def engine_reason(spec: RunSpec, env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
+    """Why the runs of ``spec`` cannot take the compiled engine (``None``: they can); see
+    :func:`asf.engine.compiled_reason`. Recorded signals keep a run on the Python path too, and
+    so do callbacks given to :func:`run_one` (whatever the engine: they watch every trial)."""
+    if spec.record_signals:
+        return "recording the detector's signals has no compiled counterpart"
+    from asf.engine import compiled_reason
+
+    return compiled_reason(env, agents)
+
+
+def _compiled(
+    spec: RunSpec, env: MultiAgentEnv, agents: Sequence[Agent], callbacks: Sequence[Callback]
+) -> bool:
+    """Whether this run takes the compiled engine (raises for ``engine="compiled"`` when it
+    cannot)."""
+    if spec.engine == "python":
+        return False
+    if callbacks:  # they watch every trial: a run with them takes the Python path
+        log.debug("engine %s: callbacks keep %s on the Python path", spec.engine, spec.method_name)
+        return False
+    reason = engine_reason(spec, env, agents)
+    if reason is None:
+        return True
+    if spec.engine == "compiled":
+        from asf.engine import NotCompilable
+
+        raise NotCompilable(f"--engine compiled: {reason}")
+    log.debug("engine auto: the Python path runs %s (%s)", spec.method_name, reason)
+    return False
+
+
 def run_one(spec: RunSpec, run: int, callbacks: Sequence[Callback] = ()) -> RunRecord:
     """Run ``run`` (from 0) of ``spec``."""
     env, agents = prepare(spec)
     seed = run_seed(spec.seed, run)
-    res = run_trials(
-        env,
-        agents,
-        spec.n_trials,
-        np.random.default_rng(seed),
-        max_steps=spec.max_steps,
-        greedy_cap=spec.greedy_cap,
-        callbacks=callbacks,
-    )
+    rng = np.random.default_rng(seed)
+    if _compiled(spec, env, agents, callbacks):
+        from asf.engine import run_trials_compiled
+
+        res = run_trials_compiled(
+            env, agents, spec.n_trials, rng, max_steps=spec.max_steps, greedy_cap=spec.greedy_cap
+        )
+    else:
+        res = run_trials(
+            env,
+            agents,
+            spec.n_trials,
+            rng,
+            max_steps=spec.max_steps,
+            greedy_cap=spec.greedy_cap,
+            callbacks=callbacks,
+        )
     signals = None
     if spec.record_signals:
         signals = [

@@ -43,7 +43,7 @@ ASF_DEFAULTS = {
     "tau": 0.1,
     "detector": "robust",
     "plateau_drop": 0.25,
-    "trend_windows": 2,
+    "trend_windows": 1.25,
     "plateau_level": 0.5,
     "alpha": 0.3,
     "gamma": 0.95,
@@ -424,7 +424,7 @@ def test_results_record_the_full_resolved_configuration(tmp_path: Path) -> None:
         "tau": 0.1,
         "variant": "robust",  # the component's own name for the option "detector"
         "plateau_drop": 0.25,
-        "trend_windows": 2,
+        "trend_windows": 1.25,
         "plateau_level": 0.5,
     }
     assert components["learner"]["params"]["alpha"] == 0.3

@@ -1,0 +1,213 @@
+"""A compiled engine for whole runs of the built-in parts (optional extra ``fast``: numba).
+
+When every part of a run is a built-in with a compiled counterpart, :func:`run_trials_compiled`
+runs it in numba-compiled code over numpy arrays and returns exactly what
+:func:`asf.experiments.run_trials` returns for the same inputs -- the same uniforms from the same
+generator in the same order, the same tie-breaking, the same expansion step, float for float --
+and leaves the agents, the environment and the generator in the same state.
+
+Compiled counterparts exist for:
+
+* the environment: :class:`~asf.envs.GridWorld` with its default rules (any rewards, any layout,
+  ``block_other_goals`` and ``free_states`` either way);
+* the learner: :class:`~asf.learners.QLambda` with dense storage, any of ``alpha``, ``gamma``,
+  ``lam``, ``trace``, ``watkins``, ``trace_cutoff``, ``initial`` (not ``record_by_state`` or
+  ``count_visits``);
+* the foci: :class:`~asf.strategies.SingleAgentFocus`, :class:`~asf.strategies.FullStateFocus`,
+  :class:`~asf.strategies.OneLeapFocus`;
+* the detectors: :class:`~asf.detectors.NeverDetector` and
+  :class:`~asf.detectors.DeltaQDetector` (variants ``robust``, ``paper``, ``plateau`` and
+  ``gated``, ``record=False``);
+* the exploration: :class:`~asf.exploration.EpsilonGreedy` (both schedules);
+* the agent itself: :class:`~asf.agent.Agent`.
+
+Types are compared exactly: a subclass of any of these, anywhere, has no compiled counterpart
+(its overrides would be ignored), and :func:`compiled_reason` names it.
+
+Examples
+--------
+>>> import numpy as np
+>>> from asf.envs import paper_world
+>>> from asf.experiments import make_agents
+>>> env = paper_world("b")
+>>> reason = compiled_reason(env, make_agents(env, "asf"))
+>>> reason is None or reason.startswith("numba is not installed")
+True
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from asf import qtable
+from asf._validate import positive_int
+from asf.agent import Agent
+from asf.detectors.delta_q import DeltaQDetector
+from asf.detectors.never import NeverDetector
+from asf.envs.base import MultiAgentEnv
+from asf.envs.gridworld import GridWorld
+from asf.experiments.runner import RunResult
+from asf.exploration import EpsilonGreedy
+from asf.learners.qlambda import QLambda
+from asf.qtable import DenseTable
+from asf.strategies.paper import FullStateFocus, OneLeapFocus, SingleAgentFocus
+
+__all__ = ["NUMBA_MISSING", "NotCompilable", "compiled_reason", "run_trials_compiled"]
+
+log = logging.getLogger("asf.engine")
+
+#: What :func:`compiled_reason` says when numba cannot be imported.
+NUMBA_MISSING = "numba is not installed (pip install 'asf-marl[fast]')"
+
+_FOCI = (SingleAgentFocus, FullStateFocus, OneLeapFocus)
+#: Decision rules of DeltaQDetector with a compiled counterpart (``asf.engine._runner.KINDS``).
+_VARIANTS = ("robust", "paper", "plateau", "gated")
+_DETECTORS = (NeverDetector, DeltaQDetector)
+
+
+class NotCompilable(ValueError):
+    """A run asked of the compiled engine has a part without a compiled counterpart."""
+
+
+def _numba_available() -> bool:
+    try:
+        return importlib.util.find_spec("numba") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
+    if not _numba_available():
+        return NUMBA_MISSING
+    if type(env) is not GridWorld:
+        return f"the environment {type(env).__name__} has no compiled counterpart"
+    if "step" in vars(env):
+        return (
+            "the grid world's rules have no compiled counterpart (only the default rules: "
+            "stay, no swaps, collision='revert', no shared goal, bump reward = step reward)"
+        )
+    sizes = tuple(env.state_sizes)
+    for i, ag in enumerate(agents):
+        who = f"agent {i}"
+        if type(ag) is not Agent:
+            return f"{who} is a {type(ag).__name__}, which has no compiled counterpart"
+        if ag.listeners:
+            return f"{who} has expansion listeners, which the compiled engine does not call"
+        focus, det, learner, ex = ag.focus, ag.detector, ag.learner, ag.exploration
+        if type(focus) not in _FOCI:
+            return f"{who}'s focus {type(focus).__name__} has no compiled counterpart"
+        if focus.agent != i or tuple(focus.sizes) != sizes:
+            return f"{who}'s focus is not over its own component of this world's joint state"
+        if type(det) not in _DETECTORS:
+            return f"{who}'s detector {type(det).__name__} has no compiled counterpart"
+        if type(det) is DeltaQDetector and det.record:
+            return f"{who}'s detector DeltaQDetector(record=True) has no compiled counterpart"
+        if type(det) is DeltaQDetector and det.variant not in _VARIANTS:
+            return (
+                f"{who}'s detector DeltaQDetector(variant={det.variant!r}) has no compiled "
+                "counterpart"
+            )
+        if type(learner) is not QLambda:
+            return f"{who}'s learner {type(learner).__name__} has no compiled counterpart"
+        if learner.storage != "dense" or type(learner.table) is not DenseTable:
+            return f"{who}'s learner storage {learner.storage!r} has no compiled counterpart"
+        if learner.record_by_state or learner.count_visits:
+            return (
+                f"{who}'s learner QLambda(record_by_state or count_visits) has no compiled "
+                "counterpart"
+            )
+        if learner.n_actions != env.n_actions[i] or learner.table.n_keys != focus.n_keys:
+            return f"{who}'s learner does not fit its focus and the world's actions"
+        if type(focus) is OneLeapFocus and not focus.exhausted:
+            after = math.prod(sizes) * learner.n_actions
+            if after > qtable.DENSE_LIMIT:
+                return (
+                    f"{who}'s one-leap expansion would need a dense table of {after:,} entries, "
+                    f"more than dense storage allows (asf.qtable.DENSE_LIMIT)"
+                )
+        if type(ex) is not EpsilonGreedy:
+            return f"{who}'s exploration {type(ex).__name__} has no compiled counterpart"
+    return None
+
+
+def compiled_reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
+    """Why this run cannot take the compiled engine, or ``None`` if it can.
+
+    Parameters
+    ----------
+    env : MultiAgentEnv
+        The environment of the run.
+    agents : sequence of Agent
+        Its agents.
+
+    Returns
+    -------
+    str or None
+        ``None`` if every part has a compiled counterpart (see the module docstring); otherwise
+        one line naming the first part that has none, e.g. ``"agent 0's focus RegionFocus has
+        no compiled counterpart"``, or :data:`NUMBA_MISSING`. The reason is also logged at
+        DEBUG level on the ``asf.engine`` logger.
+    """
+    reason = _reason(env, agents)
+    if reason is not None:
+        log.debug("the compiled engine cannot run this: %s; the Python path runs it", reason)
+    return reason
+
+
+def run_trials_compiled(
+    env: MultiAgentEnv,
+    agents: Sequence[Agent],
+    n_trials: int,
+    rng: np.random.Generator,
+    *,
+    max_steps: int = 1000,
+    greedy_cap: int | None = None,
+) -> RunResult:
+    """:func:`asf.experiments.run_trials` in compiled code, with the same result.
+
+    Same parameters and the same result as :func:`~asf.experiments.run_trials` (without
+    callbacks); the agents, the environment and ``rng`` are left as the Python path leaves them.
+    The first call in a fresh environment compiles the kernels, or loads them from numba's
+    on-disk cache.
+
+    Raises
+    ------
+    NotCompilable
+        If a part has no compiled counterpart (:func:`compiled_reason` says which).
+    ValueError, TypeError
+        For the arguments :func:`~asf.experiments.run_trials` refuses, with its messages.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from asf.envs import paper_world
+    >>> from asf.experiments import make_agents, run_trials
+    >>> env = paper_world("b")
+    >>> if compiled_reason(env, make_agents(env, "asf")) is None:
+    ...     a = run_trials_compiled(env, make_agents(env, "asf"), 20, np.random.default_rng(1))
+    ...     b = run_trials(env, make_agents(env, "asf"), 20, np.random.default_rng(1))
+    ...     assert a == b
+    """
+    positive_int("n_trials")(None, None, n_trials)
+    positive_int("max_steps")(None, None, max_steps)
+    if greedy_cap is not None:
+        positive_int("greedy_cap")(None, None, greedy_cap)
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    if len(agents) != env.n_agents:
+        raise ValueError(f"the environment has {env.n_agents} agents, got {len(agents)} agents")
+    for i, ag in enumerate(agents):
+        if ag.index != i:
+            raise ValueError(f"agents[{i}] has index {ag.index}; agents must be in index order")
+    reason = compiled_reason(env, agents)
+    if reason is not None:
+        raise NotCompilable(reason)
+    from asf.engine._runner import run_compiled
+
+    assert isinstance(env, GridWorld)
+    return run_compiled(env, agents, n_trials, rng, max_steps, greedy_cap)

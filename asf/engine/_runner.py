@@ -1,0 +1,416 @@
+"""Between the Python objects and the kernels of :mod:`asf.engine.compiled`.
+
+:func:`run_compiled` turns the environment and the agents into numpy arrays, runs the kernel,
+and writes everything back: the run's :class:`~asf.experiments.RunResult`, and each agent's
+table, traces, focus, detector, exploration and counters as the Python path leaves them.
+
+Array layouts (``N`` agents, ``A`` actions, ``i`` an agent):
+
+* ``q[i, :n_keys * A]``: agent ``i``'s dense table, row-major; capacity for the table after its
+  expansion.
+* ``off[i, stage, s]``, ``strides[i, stage, s, j]``: the focus map in use (stage 0) and the one
+  the one-leap expansion switches to (stage 1): key = ``off + sum_j joint[j] * strides[j]``.
+* ``parents[i, k]``: the stage-0 key that stage-1 key ``k`` refines.
+* traces in insertion order: ``tr_eid``, ``tr_key``, ``tr_act``, ``tr_e``; ``tr_pos[i, eid]`` is
+  the position + 1 of entry id ``eid`` (0: no trace).
+* detector rings ``win``, ``means``, ``lows``, ``logs`` with starts and lengths in ``dint``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from asf.agent import Agent, ExpansionEvent
+from asf.detectors.delta_q import DeltaQDetector
+from asf.envs.gridworld import GridWorld
+from asf.experiments.runner import RunResult, TrialRecord
+from asf.learners.qlambda import QLambda
+from asf.qtable import DenseTable
+from asf.stats import Verdict
+from asf.strategies.component import FocusMap, MapRefinement
+from asf.strategies.paper import OneLeapFocus
+
+#: Internal: :func:`asf.engine.run_trials_compiled` is the entry point.
+__all__: list[str] = []
+
+#: Floats per block, as :class:`asf.rng.UniformStream` draws them.
+BLOCK = 4096
+#: Decision rules of :class:`DeltaQDetector` with a compiled counterpart, and their kernel codes.
+KINDS = {"robust": 1, "paper": 2, "plateau": 3, "gated": 4}
+
+
+def _span(det: DeltaQDetector) -> int:
+    """Length of the plateau rules' trend deques (the detector's own, as it sizes them)."""
+    return int(det._lows.maxlen or 1)
+
+
+class _Uniforms:
+    """The run's uniforms, drawn from ``rng`` in whole blocks of :data:`BLOCK` as needed.
+
+    A refill may draw more blocks than the Python path would have by the end of the run;
+    :meth:`finish` puts the generator where the Python path leaves it: after exactly the blocks
+    that hold the numbers used.
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.buf: npt.NDArray[np.float64] = np.empty(0)
+        self.base = 0  # index in the whole stream of buf[0]
+        self.blocks = 0  # blocks drawn so far
+        self.grow = 16
+        self.marks: list[tuple[int, Any]] = []  # (blocks drawn before, generator state then)
+
+    def refill(self, pos: int, need: int) -> None:
+        rest = self.buf[pos:]
+        self.base += pos
+        k = max(-(-(need - len(rest)) // BLOCK), self.grow)
+        self.grow = min(2 * self.grow, 64)
+        self.marks.append((self.blocks, self.rng.bit_generator.state))
+        fresh = self.rng.random(k * BLOCK)
+        self.blocks += k
+        self.buf = np.concatenate((rest, fresh))
+
+    def finish(self, pos: int) -> None:
+        used = self.base + pos
+        needed = -(-used // BLOCK)
+        if needed == self.blocks:
+            return
+        start, state = max((m for m in self.marks if m[0] <= needed), key=lambda m: m[0])
+        self.rng.bit_generator.state = state
+        if needed > start:
+            self.rng.random((needed - start) * BLOCK)
+
+
+def _trace_capacity(learner: QLambda, entries: int) -> int:
+    """Most live traces there can be (a bound from the decay and the cutoff)."""
+    decay = learner.gamma * learner.lam
+    accumulating = learner.trace == "accumulating"
+    if decay >= 1.0:
+        return entries
+    if decay <= 0.0:
+        return min(entries, 8)
+    emax = 1.0 / (1.0 - decay) if accumulating else 1.0
+    if learner.trace_cutoff > 0.0:
+        k = math.log(learner.trace_cutoff / emax) / math.log(decay)
+    else:  # until the trace underflows to zero
+        k = (1075.0 + math.log2(emax)) / -math.log2(decay)
+    return min(entries, max(math.ceil(k), 1) + 8)
+
+
+def _fill_map(off: npt.NDArray[np.int64], strides: npt.NDArray[np.int64], m: FocusMap) -> None:
+    for s, (offset, terms) in enumerate(m.plans):
+        off[s] = offset
+        for j, stride in terms:
+            strides[s, j] = stride
+
+
+def _reason(det: DeltaQDetector, held: int, n_trend: int, bad: int, f: Sequence[float]) -> str:
+    """:meth:`DeltaQDetector._sample`'s account of a verdict, from the values it quotes."""
+    mean, floor, max_mean, diff, max_diff, slope = f
+    if det.variant == "paper":
+        return (
+            f"mean ΔQ {mean:.4g} above τ·max {det.tau * max_mean:.4g}, "
+            f"mean difference {diff:.3g} within ±τ·max {det.tau * max_diff:.3g}"
+        )
+    if det.variant in ("plateau", "gated"):
+        reason = (
+            f"mean ΔQ {mean:.4g} on a plateau: the last {n_trend} means all above "
+            f"{det.plateau_level:g}·max {det.plateau_level * max_mean:.4g}, no downward "
+            f"trend of log mean (slope {slope:.3g} per sample >= 0)"
+        )
+        if det.variant == "gated":
+            reason += f"; {bad} update(s) paid differently for the same state-action"
+        return reason
+    return (
+        f"mean ΔQ {mean:.4g} held above floor {floor:.4g} + τ·max "
+        f"{det.tau * max_mean:.4g} for {held} samples, "
+        f"mean difference {diff:.3g} within ±τ·max {det.tau * max_diff:.3g}"
+    )
+
+
+def run_compiled(
+    env: GridWorld,
+    agents: Sequence[Agent],
+    n_trials: int,
+    rng: np.random.Generator,
+    max_steps: int,
+    greedy_cap: int | None,
+) -> RunResult:
+    """The compiled run (the caller has checked that every part has a compiled counterpart)."""
+    from asf.engine.compiled import run_kernel
+
+    n = env.n_agents
+    na = int(agents[0].learner.n_actions)
+    sizes = env.state_sizes
+    s_max = max(sizes)
+    moves = np.array(env._moves, dtype=np.int64)
+    starts = np.array(env._starts, dtype=np.int64)
+    goals = np.array(env._goals, dtype=np.int64)
+    rew = np.array([env.step_reward, env.collision_reward, env.goal_reward], dtype=np.float64)
+
+    # foci: the map in use and, for a one-leap focus not yet expanded, the full map
+    maps: list[tuple[FocusMap, FocusMap | None]] = []
+    for ag in agents:
+        focus: Any = ag.focus
+        nxt = None
+        if type(focus) is OneLeapFocus and not focus.exhausted:
+            nxt = focus.map.with_seen(None, focus.others())
+        maps.append((focus.map, nxt))
+    cap_keys = [m1.n_keys if m1 is not None else m0.n_keys for m0, m1 in maps]
+    cap_entries = max(cap_keys) * na
+    off = np.zeros((n, 2, s_max), dtype=np.int64)
+    strides = np.zeros((n, 2, s_max, n), dtype=np.int64)
+    parents = np.zeros((n, max(m1.n_keys if m1 is not None else 1 for _, m1 in maps)), np.int64)
+    nkeys_next = np.zeros(n, dtype=np.int64)
+    q = np.zeros((n, cap_entries), dtype=np.float64)
+    lp = np.zeros((n, 4), dtype=np.float64)
+    lflags = np.zeros((n, 2), dtype=np.int64)
+    ag_state = np.zeros((n, 9), dtype=np.int64)
+    for i, (ag, (m0, m1)) in enumerate(zip(agents, maps, strict=True)):
+        _fill_map(off[i, 0], strides[i, 0], m0)
+        if m1 is not None:
+            _fill_map(off[i, 1], strides[i, 1], m1)
+            par = MapRefinement(m0, m1).parents()
+            parents[i, : len(par)] = par
+            nkeys_next[i] = m1.n_keys
+        learner: Any = ag.learner
+        table = learner.table
+        q[i, : table.n_keys * na] = table.to_numpy().ravel()
+        lp[i] = (learner.alpha, learner.gamma, learner.lam, learner.trace_cutoff)
+        lflags[i] = (learner.trace == "accumulating", learner.watkins)
+        ag_state[i, 0] = ag.agent_steps
+        ag_state[i, 6] = m1 is not None
+        ag_state[i, 7] = m0.n_keys
+    t_cap = max(
+        _trace_capacity(ag.learner, k * na)  # type: ignore[arg-type]
+        for ag, k in zip(agents, cap_keys, strict=True)
+    )
+    tr_eid = np.zeros((n, t_cap), dtype=np.int64)
+    tr_key = np.zeros((n, t_cap), dtype=np.int64)
+    tr_act = np.zeros((n, t_cap), dtype=np.int64)
+    tr_e = np.zeros((n, t_cap), dtype=np.float64)
+    tr_pos = np.zeros((n, cap_entries), dtype=np.int64)
+
+    # detectors
+    dets: list[DeltaQDetector | None] = [
+        ag.detector if type(ag.detector) is DeltaQDetector else None for ag in agents
+    ]
+    w_max = max([d.w for d in dets if d is not None] or [1])
+    m_max = max([d.sigma + 1 for d in dets if d is not None] or [1])
+    span_max = max([_span(d) for d in dets if d is not None] or [1])
+    gated = any(d is not None and d.variant == "gated" for d in dets)
+    g_size = cap_entries if gated else 1
+    g_last = np.zeros((n, g_size), dtype=np.float64)
+    g_pos = np.zeros((n, g_size), dtype=np.int64)
+    g_order = np.zeros((n, g_size), dtype=np.int64)
+    dprm = np.zeros((n, 3), dtype=np.float64)
+    dipr = np.zeros((n, 4), dtype=np.int64)
+    dint = np.zeros((n, 12), dtype=np.int64)
+    dflt = np.zeros((n, 3), dtype=np.float64)
+    win = np.zeros((n, w_max), dtype=np.float64)
+    means = np.zeros((n, m_max), dtype=np.float64)
+    lows = np.zeros((n, span_max), dtype=np.float64)
+    logs = np.zeros((n, span_max), dtype=np.float64)
+    for i, d in enumerate(dets):
+        if d is None:
+            continue
+        st = d.state_dict()
+        dprm[i] = (d.tau, d.plateau_drop, d.plateau_level)
+        dipr[i] = (KINDS[d.variant], d.w, d.sigma, _span(d))
+        window, mlist, trend = st["window"], st["means"], st.get("trend", [])
+        win[i, : len(window)] = window
+        means[i, : len(mlist)] = mlist
+        lows[i, : len(trend)] = trend
+        logs[i, : len(trend)] = [math.log(x) if x > 0.0 else -math.inf for x in trend]
+        pairs = st.get("rewards", [])
+        for k, (key, action, reward) in enumerate(pairs):
+            eid = key * na + action
+            g_last[i, eid] = reward
+            g_pos[i, eid] = k + 1
+            g_order[i, k] = eid
+        counters = (st["count"], st["next_sample"], int(st["armed"]), st["held"])
+        gate = (len(pairs), st.get("inconsistent", 0))
+        dint[i] = (0, len(window), 0, len(mlist), 0, len(trend), *counters, *gate)
+        dflt[i] = (st["max_mean"], st["max_diff"], st["min_mean"])
+
+    eps = np.zeros((n, n_trials + 2), dtype=np.float64)
+    for i, ag in enumerate(agents):
+        ex = ag.exploration
+        for t in range(1, n_trials + 1):
+            eps[i, t] = ex.epsilon0 / t if ex.schedule == "paper" else ex.epsilon0
+
+    n_total = n_trials + (1 if greedy_cap is not None else 0)
+    out_steps = np.zeros(n_total, dtype=np.int64)
+    out_ret = np.zeros((n_total, n), dtype=np.float64)
+    out_reached = np.zeros((n_total, n), dtype=np.bool_)
+    out_coll = np.zeros(n_total, dtype=np.int64)
+    out_qent = np.zeros((n_total, n), dtype=np.int64)
+    ev_int = np.zeros((n, 10), dtype=np.int64)
+    ev_flt = np.zeros((n, 6), dtype=np.float64)
+    env_pos = np.array(env._starts, dtype=np.int64)
+    env_fin = np.zeros(n, dtype=np.bool_)
+    env_coll = np.zeros(1, dtype=np.int64)
+    last_joint = np.zeros((n, n), dtype=np.int64)
+    ctl = np.array([1, 0, 0], dtype=np.int64)
+    work_i = np.zeros((4, n), dtype=np.int64)
+    work_f = np.zeros((2, n), dtype=np.float64)
+    work_b = np.zeros((4, n), dtype=np.bool_)
+    fire_i = np.zeros(4, dtype=np.int64)
+    fire_f = np.zeros(6, dtype=np.float64)
+    qtmp = np.zeros(cap_entries, dtype=np.float64)
+
+    uniforms = _Uniforms(rng)
+    neumaier = sys.version_info >= (3, 12)
+    while True:
+        status = run_kernel(
+            ctl, n_trials, max_steps, 0 if greedy_cap is None else greedy_cap, uniforms.buf,
+            moves, starts, goals, rew, env_pos, env_fin, env_coll,
+            q, na, off, strides, parents, nkeys_next, lp, lflags, ag_state, last_joint,
+            tr_eid, tr_key, tr_act, tr_e, tr_pos,
+            dprm, dipr, dint, dflt, win, means, lows, logs, neumaier, eps,
+            out_steps, out_ret, out_reached, out_coll, out_qent, ev_int, ev_flt,
+            work_i, work_f, work_b, fire_i, fire_f, qtmp, g_last, g_pos, g_order,
+        )  # fmt: skip
+        if status == 0:
+            break
+        trial = int(ctl[0])
+        cap = max_steps if trial <= n_trials else int(greedy_cap or 0)
+        uniforms.refill(int(ctl[1]), 2 * n * (cap + 1))
+        ctl[1] = 0
+    uniforms.finish(int(ctl[1]))
+    return _write_back(
+        env, agents, n_trials, greedy_cap, maps, dets, q, na, ag_state, last_joint,
+        tr_eid, tr_key, tr_act, tr_e, dint, dflt, win, means, lows,
+        out_steps, out_ret, out_reached, out_coll, out_qent, ev_int[: ctl[2]], ev_flt,
+        env_pos, env_fin, env_coll, g_last, g_order,
+    )  # fmt: skip
+
+
+def _ring(buf: npt.NDArray[np.float64], start: int, length: int, cap: int) -> list[float]:
+    return [float(buf[(start + k) % cap]) for k in range(length)]
+
+
+def _write_back(
+    env: GridWorld,
+    agents: Sequence[Agent],
+    n_trials: int,
+    greedy_cap: int | None,
+    maps: list[tuple[FocusMap, FocusMap | None]],
+    dets: list[DeltaQDetector | None],
+    q: npt.NDArray[np.float64],
+    na: int,
+    ag_state: npt.NDArray[np.int64],
+    last_joint: npt.NDArray[np.int64],
+    tr_eid: npt.NDArray[np.int64],
+    tr_key: npt.NDArray[np.int64],
+    tr_act: npt.NDArray[np.int64],
+    tr_e: npt.NDArray[np.float64],
+    dint: npt.NDArray[np.int64],
+    dflt: npt.NDArray[np.float64],
+    win: npt.NDArray[np.float64],
+    means: npt.NDArray[np.float64],
+    lows: npt.NDArray[np.float64],
+    out_steps: npt.NDArray[np.int64],
+    out_ret: npt.NDArray[np.float64],
+    out_reached: npt.NDArray[np.bool_],
+    out_coll: npt.NDArray[np.int64],
+    out_qent: npt.NDArray[np.int64],
+    ev_int: npt.NDArray[np.int64],
+    ev_flt: npt.NDArray[np.float64],
+    env_pos: npt.NDArray[np.int64],
+    env_fin: npt.NDArray[np.bool_],
+    env_coll: npt.NDArray[np.int64],
+    g_last: npt.NDArray[np.float64],
+    g_order: npt.NDArray[np.int64],
+) -> RunResult:
+    # expansions: the Python foci expand as they did in the kernel, and give their accounts
+    for e, row in enumerate(ev_int.tolist()):
+        i, trial, step, agent_step, before, after, held, n_trend, count, bad = row
+        ag = agents[i]
+        det = dets[i]
+        assert det is not None
+        reason = _reason(det, held, n_trend, bad, ev_flt[e].tolist())
+        refinement = ag.focus.expand(Verdict(None, count, reason))
+        assert refinement is not None and refinement.n_keys_after == after
+        ag.expansions.append(
+            ExpansionEvent(i, trial, step, agent_step, before, after, refinement.describe(), reason)
+        )
+    ran_greedy = greedy_cap is not None
+    for i, ag in enumerate(agents):
+        learner: Any = ag.learner
+        nk = int(ag_state[i, 7])
+        table = DenseTable.from_array(q[i, : nk * na].reshape(nk, na))
+        learner.load_state_dict({"visits": []}, table)
+        rows = table.rows
+        traces = learner._traces
+        for t in range(int(ag_state[i, 8])):
+            key = int(tr_key[i, t])
+            traces[int(tr_eid[i, t])] = [rows[key], int(tr_act[i, t]), float(tr_e[i, t]), key]
+        learner._trial_step[0] = int(ag_state[i, 4])
+        det = dets[i]
+        if det is not None:
+            d = dint[i].tolist()
+            state: dict[str, Any] = {
+                "window": _ring(win[i], d[0], d[1], det.w),
+                "means": _ring(means[i], d[2], d[3], det.sigma + 1),
+                "count": d[6],
+                "next_sample": d[7],
+                "max_mean": float(dflt[i, 0]),
+                "max_diff": float(dflt[i, 1]),
+                "min_mean": float(dflt[i, 2]),
+                "armed": bool(d[8]),
+                "held": d[9],
+                "samples": [],
+            }
+            if det.variant in ("plateau", "gated"):
+                state["trend"] = _ring(lows[i], d[4], d[5], _span(det))
+            if det.variant == "gated":
+                state["rewards"] = [
+                    [eid // na, eid % na, float(g_last[i, eid])]
+                    for eid in g_order[i, : d[10]].tolist()
+                ]
+                state["inconsistent"] = d[11]
+            det.load_state_dict(state)
+        ag.exploration.start_trial(n_trials)
+        ag.agent_steps = int(ag_state[i, 0])
+        ag.trial = n_trials + 1 if ran_greedy else n_trials
+        ag.step = int(ag_state[i, 1])
+        ag._key = int(ag_state[i, 2])
+        ag._action = int(ag_state[i, 3])
+        ag._joint = tuple(last_joint[i].tolist())
+        ag._learn = not ran_greedy
+    env._pos = env_pos.tolist()
+    env._finished = env_fin.tolist()
+    env._collisions = int(env_coll[0])
+
+    greedy = None
+    if ran_greedy:
+        g = n_trials
+        greedy = TrialRecord(
+            n_trials + 1,
+            int(out_steps[g]),
+            out_ret[g].tolist(),
+            out_reached[g].tolist(),
+            int(out_coll[g]),
+            False,
+            out_qent[g].tolist(),
+        )
+    expansions = sorted(
+        (e for ag in agents for e in ag.expansions), key=lambda e: (e.trial, e.step, e.agent)
+    )
+    return RunResult(
+        steps_per_trial=out_steps[:n_trials].tolist(),
+        expansions=expansions,
+        q_entries=[ag.learner.table.n_entries for ag in agents],
+        greedy_steps=greedy.steps if greedy is not None and greedy.success else None,
+        returns_per_trial=out_ret[:n_trials].tolist(),
+        reached_per_trial=out_reached[:n_trials].tolist(),
+        collisions_per_trial=out_coll[:n_trials].tolist(),
+        greedy=greedy,
+    )

@@ -1,0 +1,199 @@
+"""The compiled engine gives bit-identical runs to the Python path, and says when it cannot run.
+
+Without numba these tests skip, unless ``ASF_REQUIRE_NUMBA=1`` (CI with the ``fast`` extra),
+where a missing numba is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+import pytest
+
+from asf.agent import Agent
+from asf.detectors import DeltaQDetector
+from asf.detectors.delta_q import VARIANTS
+from asf.engine import compiled_reason, run_trials_compiled
+from asf.envs import GridWorld, world
+from asf.experiments import Component, Method, make_agents, run_trials
+from asf.experiments.runner import RunResult
+from asf.strategies import SingleAgentFocus
+
+if os.environ.get("ASF_REQUIRE_NUMBA") == "1":
+    import numba  # noqa: F401  (a missing numba fails here, it does not skip)
+else:
+    pytest.importorskip("numba")
+
+WORLDS = ("a", "b", "c", "passage-7x7")
+CASES = [
+    ("single", {}),
+    ("full", {}),
+    ("asf", {}),
+    ("asf", {"detector": "robust"}),
+    ("asf", {"detector": "paper"}),
+    ("asf", {"detector": "plateau"}),
+    *[("asf", {"detector": v}) for v in VARIANTS if v not in ("robust", "paper", "plateau")],
+]
+SEEDS = (0, 1, 2)
+
+FIELDS = (
+    "steps_per_trial",
+    "expansions",
+    "q_entries",
+    "greedy_steps",
+    "returns_per_trial",
+    "reached_per_trial",
+    "collisions_per_trial",
+    "greedy",
+)
+
+
+def assert_same_result(a: RunResult, b: RunResult) -> None:
+    """Field by field: lists of Python floats compare exactly with ``==``."""
+    for name in FIELDS:
+        assert getattr(a, name) == getattr(b, name), name
+    for x, y in zip(a.returns_per_trial, b.returns_per_trial, strict=True):
+        assert [float(v).hex() for v in x] == [float(v).hex() for v in y]
+    assert a == b
+
+
+def agent_state(ag: Agent) -> dict[str, Any]:
+    """Everything of an agent that a run changes."""
+    learner: Any = ag.learner
+    traces = {k: (v[1], v[2], v[3], list(v[0])) for k, v in learner._traces.items()}
+    return {
+        "q": learner.table.to_numpy(),
+        "n_keys": (learner.n_keys, learner.table.n_keys, ag.focus.n_keys),
+        "focus": ag.focus.state_dict(),
+        "exhausted": ag.focus.exhausted,
+        "detector": ag.detector.state_dict(),
+        "epsilon": ag.exploration.epsilon,
+        "counters": (ag.agent_steps, ag.trial, ag.step, ag._key, ag._joint, ag._action, ag._learn),
+        "traces": (list(traces), traces, learner._trial_step[0]),
+        "expansions": list(ag.expansions),
+    }
+
+
+def assert_same_agents(xs: list[Agent], ys: list[Agent]) -> None:
+    for x, y in zip(xs, ys, strict=True):
+        sx, sy = agent_state(x), agent_state(y)
+        assert sx["q"].tobytes() == sy["q"].tobytes()
+        np.testing.assert_array_equal(sx.pop("q"), sy.pop("q"))
+        assert sx == sy
+
+
+def run_both(
+    name: str, method: str | Method, params: dict[str, Any], seed: int, n_trials: int, **kw: Any
+) -> tuple[Any, Any]:
+    env_py, env_c = world(name), world(name)
+    ag_py, ag_c = make_agents(env_py, method, params), make_agents(env_c, method, params)
+    assert compiled_reason(env_c, ag_c) is None
+    rng_py, rng_c = np.random.default_rng(seed), np.random.default_rng(seed)
+    res_py = run_trials(env_py, ag_py, n_trials, rng_py, **kw)
+    res_c = run_trials_compiled(env_c, ag_c, n_trials, rng_c, **kw)
+    return (res_py, ag_py, env_py, rng_py), (res_c, ag_c, env_c, rng_c)
+
+
+@pytest.mark.parametrize("name", WORLDS)
+@pytest.mark.parametrize(("method", "params"), CASES, ids=lambda c: str(c))
+@pytest.mark.parametrize("seed", SEEDS)
+def test_bit_identical(name: str, method: str, params: dict[str, Any], seed: int) -> None:
+    n_trials = 40 + 30 * seed  # 40, 70, 100
+    py, c = run_both(name, method, params, seed, n_trials, greedy_cap=100)
+    assert_same_result(py[0], c[0])
+    assert_same_agents(py[1], c[1])
+    # the environment and the generator are left where the Python path leaves them
+    assert py[2].positions == c[2].positions and py[2].finished == c[2].finished
+    assert py[2].trial_info() == c[2].trial_info()
+    assert py[3].bit_generator.state == c[3].bit_generator.state
+
+
+def test_expansions_happen() -> None:
+    """The asf cases above do exercise the one-leap expansion (and on several agents)."""
+    py, c = run_both("b", "asf", {}, 1, 100, greedy_cap=100)
+    assert len(c[0].expansions) >= 1
+    assert c[0].expansions == py[0].expansions
+    assert c[0].q_entries == py[0].q_entries
+
+
+@pytest.mark.parametrize(
+    ("params", "kw"),
+    [
+        ({"lam": 0.9, "gamma": 1.0, "trace_cutoff": 0.0}, {}),
+        ({"trace": "accumulating", "watkins": False}, {"max_steps": 30}),
+        ({"alpha": 1.0, "lam": 0.0, "initial": 1.5, "schedule": "constant"}, {"greedy_cap": 7}),
+        ({"epsilon0": 0.0, "w": 32, "sigma": 4}, {"greedy_cap": 50}),
+        ({"detector": "paper", "w": 64, "sigma": 8, "tau": 0.3}, {"max_steps": 50}),
+    ],
+)
+def test_parameters(params: dict[str, Any], kw: dict[str, Any]) -> None:
+    """Other learner, exploration and detector parameters, caps, and no greedy trial."""
+    py, c = run_both("c", "asf", params, 5, 40, **kw)
+    assert_same_result(py[0], c[0])
+    assert_same_agents(py[1], c[1])
+    assert py[3].bit_generator.state == c[3].bit_generator.state
+
+
+def test_continued_runs() -> None:
+    """Agents carried from one run to the next (Q-tables, detector state, expansions)."""
+    env_py, env_c = world("b"), world("b")
+    ag_py, ag_c = make_agents(env_py, "asf"), make_agents(env_c, "asf")
+    rng_py, rng_c = np.random.default_rng(3), np.random.default_rng(3)
+    for n_trials in (15, 25, 40):
+        a = run_trials(env_py, ag_py, n_trials, rng_py, greedy_cap=60)
+        b = run_trials_compiled(env_c, ag_c, n_trials, rng_c, greedy_cap=60)
+        assert_same_result(a, b)
+        assert_same_agents(ag_py, ag_c)
+    # and a compiled run continues on the Python path (and back) with the same outcome
+    a = run_trials(env_py, ag_py, 10, rng_py)
+    b = run_trials(env_c, ag_c, 10, rng_c)
+    assert_same_result(a, b)
+    assert_same_agents(ag_py, ag_c)
+
+
+def test_three_agents_and_rewards() -> None:
+    """More than two agents (the general collision resolution) and other rewards."""
+    layout = """
+    0...a
+    .....
+    ##.##
+    2...c
+    1...b
+    """
+    for method in ("asf", "full"):
+        env_py = GridWorld(layout, goal_reward=100.0, collision_reward=-5.0)
+        env_c = GridWorld(layout, goal_reward=100.0, collision_reward=-5.0)
+        ag_py, ag_c = make_agents(env_py, method), make_agents(env_c, method)
+        a = run_trials(env_py, ag_py, 40, np.random.default_rng(8), greedy_cap=100)
+        b = run_trials_compiled(env_c, ag_c, 40, np.random.default_rng(8), greedy_cap=100)
+        assert_same_result(a, b)
+        assert_same_agents(ag_py, ag_c)
+    py, c = run_both("passage-3agents-7x5", "asf", {}, 9, 60, greedy_cap=100)
+    assert_same_result(py[0], c[0])
+    assert_same_agents(py[1], c[1])
+
+
+def test_verdicts_on_an_exhausted_focus() -> None:
+    """A detector that fires on a focus that cannot expand: no expansion, no reset."""
+    method = Method(
+        "single-with-detector",
+        focus=SingleAgentFocus,
+        detector=Component(DeltaQDetector, fixed={"variant": "paper", "w": 32, "sigma": 4}),
+    )
+    py, c = run_both("b", method, {}, 2, 40, greedy_cap=30)  # type: ignore[arg-type]
+    assert_same_result(py[0], c[0])
+    assert_same_agents(py[1], c[1])
+
+
+@pytest.mark.parametrize("options", [{"free_states": True}, {"block_other_goals": False}])
+def test_default_rules_options(options: dict[str, Any]) -> None:
+    """Options that keep the grid world's default-rules step."""
+    env_py, env_c = world("c", **options), world("c", **options)
+    ag_py, ag_c = make_agents(env_py, "asf"), make_agents(env_c, "asf")
+    assert compiled_reason(env_c, ag_c) is None
+    a = run_trials(env_py, ag_py, 50, np.random.default_rng(4), greedy_cap=100)
+    b = run_trials_compiled(env_c, ag_c, 50, np.random.default_rng(4), greedy_cap=100)
+    assert_same_result(a, b)
+    assert_same_agents(ag_py, ag_c)
