@@ -118,6 +118,9 @@ def _check_storage(_inst: Any, _attr: Any, value: str) -> None:
 
 #: Engines a run can take (:attr:`RunSpec.engine`).
 ENGINES = ("auto", "python", "compiled")
+#: ``engine="auto"`` keeps runs whose agents start with more Q-table keys than this (summed) on
+#: the Python path: the compiled engine converts the tables to arrays and back on every run.
+AUTO_MAX_KEYS = 200_000
 
 
 def _check_engine(_inst: Any, _attr: Any, value: str) -> None:
@@ -537,6 +540,13 @@ def _compiled(
         log.debug("engine %s: callbacks keep %s on the Python path", spec.engine, spec.method_name)
         return False
     reason = engine_reason(spec, env, agents)
+    keys = sum(ag.learner.table.n_keys for ag in agents)
+    if reason is None and spec.engine == "auto" and keys > AUTO_MAX_KEYS:
+        # the compiled engine turns the Python tables into arrays and back on every run: for
+        # 10^6 keys that costs seconds, more than a short run's steps (benchmarks/run.py, p2)
+        reason = f"{keys:,} Q-table keys: converting them would cost more than compiling saves"
+        log.debug("engine auto: the Python path runs %s (%s)", spec.method_name, reason)
+        return False
     if reason is None:
         return True
     if spec.engine == "compiled":

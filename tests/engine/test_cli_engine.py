@@ -92,3 +92,25 @@ def test_a_sweep_on_either_engine_stores_the_same_and_refuses_like_run(
     argv = ["sweep", str(bad), "--out", str(tmp_path / "b"), "--engine", "compiled"]
     assert _main(argv) == 2
     assert "RegionFocus has no compiled counterpart" in capsys.readouterr().err
+
+
+def test_auto_keeps_huge_tables_on_the_python_path(caplog: pytest.LogCaptureFixture) -> None:
+    from asf.experiments import parallel
+
+    spec = RunSpec(world="b", method="full", n_runs=1, n_trials=2)
+    with caplog.at_level(logging.DEBUG, logger="asf"):
+        run_one(spec, 0)
+    assert "Python path" not in caplog.text  # 2 x 625 keys: compiled
+    caplog.clear()
+    small_limit = 1000
+    old, parallel.AUTO_MAX_KEYS = parallel.AUTO_MAX_KEYS, small_limit
+    try:
+        with caplog.at_level(logging.DEBUG, logger="asf"):
+            auto = run_one(spec, 0)
+        assert "1,250 Q-table keys: converting them would cost more" in caplog.text
+        compiled = run_one(
+            RunSpec(world="b", method="full", n_runs=1, n_trials=2, engine="compiled"), 0
+        )
+    finally:
+        parallel.AUTO_MAX_KEYS = old
+    assert auto == compiled
