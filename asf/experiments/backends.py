@@ -43,6 +43,7 @@ import attrs
 
 from asf._validate import positive_int
 from asf.experiments.parallel import (
+    _POLL,
     RunsInterrupted,
     RunSpec,
     _cap_workers,
@@ -231,8 +232,6 @@ RAY_ENV_DEFAULTS: dict[str, str] = {
     "RAY_DISABLE_IMPORT_WARNING": "1",
     "RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO": "0",
 }
-#: How long (seconds) one wait for results lasts at most, so that signals are acted on promptly.
-_POLL = 0.1
 
 
 def _import_ray() -> Any:
@@ -432,9 +431,17 @@ class RayBackend(Backend):
             raise
 
     def _cancel(self, pending: Mapping[Any, int]) -> None:
-        if self._ray is None or not self._ray.is_initialized():
+        """Cancel the tasks still running; those already finished are left alone (cancelling a
+        finished task can make Ray abort the process: "Tried to complete task that was not
+        pending")."""
+        if self._ray is None or not self._ray.is_initialized() or not pending:
             return
-        for ref in pending:
+        refs = list(pending)
+        with contextlib.suppress(Exception):
+            finished, _ = self._ray.wait(refs, num_returns=len(refs), timeout=0)
+            done = set(finished)
+            refs = [r for r in refs if r not in done]
+        for ref in refs:
             with contextlib.suppress(Exception):
                 self._ray.cancel(ref, force=True)
 
@@ -486,8 +493,9 @@ class RayBackend(Backend):
             while queue and len(pending) < max_pending:
                 submit()
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=_POLL)
-            seen.check()
             for ref in ready:
+                # out of pending first: a finished task must never be cancelled (Ray aborts
+                # the process: "Tried to complete task that was not pending")
                 del pending[ref]
                 done = _get(ray, ref)
                 took = sum(d.finished - d.started for d in done) / len(done)
@@ -496,6 +504,7 @@ class RayBackend(Backend):
                 for d in done:
                     on_done(d)
                     seen.check()
+            seen.check()  # an interruption whose exception Python dropped while waiting
 
 
 #: Seconds to wait for a cluster's head to accept a connection before Ray is asked to connect.
