@@ -66,7 +66,7 @@ from asf.experiments.parallel import run_many as _run_many
 from asf.experiments.progress import Progress, format_duration
 from asf.experiments.results import write_results, write_text_atomic
 from asf.experiments.saved_agents import SaveAgents
-from asf.experiments.summary import check_claims, config_stats
+from asf.experiments.summary import check_claims, config_stats, verdict_counts
 
 __all__ = ["UsageError", "main"]
 
@@ -822,15 +822,20 @@ def _prepare_all(specs: Sequence[RunSpec], args: argparse.Namespace) -> list[Run
         spec = _evolve(spec, engine=args.engine)
         build = functools.partial(prepare, spec, remember=True)  # the header reuses its counts
         env, agents = _checked(build, f"invalid configuration ({spec.method_name})")
-        if spec.engine == "compiled":
-            reason = engine_reason(spec, env, agents)
-            if reason is not None:
-                raise UsageError(
-                    f"--engine compiled: {reason} ({spec.method_name}; --engine auto runs it on "
-                    "the Python path)"
-                )
+        _refuse_uncompiled(spec, env, agents)
         out.append(spec)
     return out
+
+
+def _refuse_uncompiled(spec: RunSpec, env: Any, agents: Sequence[Any]) -> None:
+    """With ``--engine compiled``, a usage error naming the part of ``spec``'s runs that has no
+    compiled counterpart (none otherwise)."""
+    reason = engine_reason(spec, env, agents) if spec.engine == "compiled" else None
+    if reason is not None:
+        raise UsageError(
+            f"--engine compiled: {reason} ({spec.method_name}; --engine auto runs it on the "
+            "Python path)"
+        )
 
 
 def _progress(args: argparse.Namespace, specs: Sequence[RunSpec], desc: str) -> Progress:
@@ -1073,25 +1078,14 @@ def _cmd_reproduce(args: argparse.Namespace, methods: list[Method], argv: Sequen
     elapsed = time.perf_counter() - start
     files = done.files
     claims = check_claims(done.results)
-    n_held = sum(c.verdict == "held" for c in claims)
-    n_dev = sum(c.verdict == "held with a deviation" for c in claims)
-    print(
-        f"claims of section 4.2: {n_held} held, {n_dev} held with a deviation, "
-        f"{len(claims) - n_held - n_dev} not held (of {len(claims)})"
-    )
+    print(f"claims of section 4.2: {verdict_counts(claims)} (of {len(claims)})")
     for c in claims:
         print(f"  {c.verdict.upper():22}  {c.text}")
         for ch in c.deviations:
             print(f"      {ch.what}: {ch.numbers}")
     if done.horizon:
-        later = check_claims(done.horizon)
-        verdicts = [c.verdict for c in later]
-        print(
-            f"the same claims at {horizon} trials: {verdicts.count('held')} held, "
-            f"{verdicts.count('held with a deviation')} held with a deviation, "
-            f"{len(later) - verdicts.count('held') - verdicts.count('held with a deviation')} "
-            f"not held (summary.md, second part)"
-        )
+        later = verdict_counts(check_claims(done.horizon))
+        print(f"the same claims at {horizon} trials: {later} (summary.md, second part)")
     base = next((f.parent for f in files if f.name == "summary.md"), out)
     shown = ", ".join(str(f.relative_to(base)) if f.is_relative_to(base) else f.name for f in files)
     print(f"wrote {len(files)} files to {out}/: {shown}")
@@ -1209,13 +1203,7 @@ def _sweep_on_engine(sweep: Any, engine: str) -> Any:
     specs = tuple(_evolve(spec, engine=engine) for spec in sweep.specs)
     if engine == "compiled":
         for spec in specs:
-            env, agents = prepare(spec)
-            reason = engine_reason(spec, env, agents)
-            if reason is not None:
-                raise UsageError(
-                    f"--engine compiled: {reason} ({spec.method_name}; --engine auto runs it on "
-                    "the Python path)"
-                )
+            _refuse_uncompiled(spec, *prepare(spec))
     return attrs.evolve(sweep, specs=specs, keys=sweep.keys)
 
 

@@ -284,6 +284,28 @@ def _update(
 
 
 @_jit
+def _sum_add(f: float, c: float, x: float, neumaier: bool) -> tuple[float, float]:
+    """One addition of CPython's ``sum()`` of floats: the running sum and its compensation
+    (Neumaier's, from Python 3.12 on; none before)."""
+    if not neumaier:
+        return f + x, c
+    t = f + x
+    if abs(f) >= abs(x):
+        c += (f - t) + x
+    else:
+        c += (x - t) + f
+    return t, c
+
+
+@_jit
+def _sum_total(f: float, c: float, neumaier: bool) -> float:
+    """The end of CPython's ``sum()``: the compensation added when finite and non-zero."""
+    if neumaier and c != 0.0 and math.isfinite(c):
+        f += c
+    return float(f)
+
+
+@_jit
 def _ring_sum(buf: F64, i: int, start: int, length: int, cap: int, neumaier: bool) -> float:
     """CPython's ``sum()`` of a deque of floats (``length >= 1``), oldest first.
 
@@ -294,19 +316,8 @@ def _ring_sum(buf: F64, i: int, start: int, length: int, cap: int, neumaier: boo
     f = 0.0 + buf[i, start % cap]
     c = 0.0
     for k in range(1, length):
-        x = buf[i, (start + k) % cap]
-        if neumaier:
-            t = f + x
-            if abs(f) >= abs(x):
-                c += (f - t) + x
-            else:
-                c += (x - t) + f
-            f = t
-        else:
-            f = f + x
-    if neumaier and c != 0.0 and math.isfinite(c):
-        f += c
-    return float(f)
+        f, c = _sum_add(f, c, buf[i, (start + k) % cap], neumaier)
+    return _sum_total(f, c, neumaier)
 
 
 @_jit
@@ -435,19 +446,8 @@ def _det_observe(
                 f = 0.0 + (0 - half) * logs[i, l_start]
                 c = 0.0
                 for k in range(1, n):
-                    x = (k - half) * logs[i, (l_start + k) % span]
-                    if neumaier:
-                        t = f + x
-                        if abs(f) >= abs(x):
-                            c += (f - t) + x
-                        else:
-                            c += (x - t) + f
-                        f = t
-                    else:
-                        f = f + x
-                if neumaier and c != 0.0 and math.isfinite(c):
-                    f += c
-                slope = f / (n * (n * n - 1) / 12.0)
+                    f, c = _sum_add(f, c, (k - half) * logs[i, (l_start + k) % span], neumaier)
+                slope = _sum_total(f, c, neumaier) / (n * (n * n - 1) / 12.0)
                 fired = slope >= 0.0
     else:
         paper = kind == KIND_PAPER

@@ -113,6 +113,7 @@ from asf.experiments.summary import (
     check_claims,
     config_stats,
     summary_markdown,
+    verdict_counts,
 )
 from asf.experiments.sweep import (
     MAX_CONFIGURATIONS,
@@ -156,7 +157,15 @@ __all__ += [
     "reproduce_paper",
     "reproduce_specs",
 ]
-__all__ += ["Check", "Claim", "ConfigStats", "check_claims", "config_stats", "summary_markdown"]
+__all__ += [
+    "Check",
+    "Claim",
+    "ConfigStats",
+    "check_claims",
+    "config_stats",
+    "summary_markdown",
+    "verdict_counts",
+]
 __all__ += ["FORMATS", "PlotDependencyError", "compare_figure", "figure1", "figure3"]
 __all__ += ["require_matplotlib", "save_figure"]
 __all__ += ["compare_markdown", "compare_methods", "result_file_name"]

@@ -540,13 +540,12 @@ def _compiled(
         log.debug("engine %s: callbacks keep %s on the Python path", spec.engine, spec.method_name)
         return False
     reason = engine_reason(spec, env, agents)
-    keys = sum(ag.learner.table.n_keys for ag in agents)
-    if reason is None and spec.engine == "auto" and keys > AUTO_MAX_KEYS:
+    if reason is None and spec.engine == "auto":
         # the compiled engine turns the Python tables into arrays and back on every run: for
         # 10^6 keys that costs seconds, more than a short run's steps (benchmarks/run.py, p2)
-        reason = f"{keys:,} Q-table keys: converting them would cost more than compiling saves"
-        log.debug("engine auto: the Python path runs %s (%s)", spec.method_name, reason)
-        return False
+        keys = sum(ag.learner.table.n_keys for ag in agents)
+        if keys > AUTO_MAX_KEYS:
+            reason = f"{keys:,} Q-table keys: converting them would cost more than compiling saves"
     if reason is None:
         return True
     if spec.engine == "compiled":
@@ -903,6 +902,16 @@ _Job = TypeVar("_Job")
 _Out = TypeVar("_Out")
 
 
+def _next_result(results: Any, seen: _Seen) -> Any:
+    """The next result of a pool's ``imap_unordered``, waiting in steps of :data:`_POLL` and
+    raising an interruption whose exception Python dropped meanwhile (:meth:`_Seen.check`)."""
+    while True:
+        try:
+            return results.next(timeout=_POLL)
+        except multiprocessing.TimeoutError:
+            seen.check()
+
+
 def _run_pool(
     n: int,
     jobs: Sequence[_Job],
@@ -925,14 +934,7 @@ def _run_pool(
             pending.deliver()  # a signal that came while the pool started acts now
             results = pool.imap_unordered(task, jobs, chunksize=1)
             for _ in range(len(jobs)):
-                while True:
-                    try:
-                        out = results.next(timeout=_POLL)
-                    except multiprocessing.TimeoutError:
-                        seen.check()
-                    else:
-                        break
-                collect(out)
+                collect(_next_result(results, seen))
                 seen.check()
     except BaseException:
         with _signals_deferred():  # another Ctrl-C must not leave the workers half-stopped

@@ -131,7 +131,7 @@ def horizon_specs(specs: Sequence[RunSpec], n_trials: int = HORIZON) -> list[Run
     ValueError
         If ``n_trials`` is not more than the trials of every spec.
     """
-    longest = max((s.n_trials for s in specs), default=0)
+    longest = _longest(specs)
     if not isinstance(n_trials, int) or isinstance(n_trials, bool) or n_trials <= longest:
         raise ValueError(
             f"the horizon must be a number of trials above the reproduction's {longest}; "
@@ -145,8 +145,12 @@ def _horizon_for(specs: Sequence[RunSpec], horizon: int | Literal["auto"] | None
     :data:`HORIZON` if that is more than ``specs``' trials (else ``None``, no second part)."""
     if horizon != "auto":
         return horizon
-    longest = max((s.n_trials for s in specs), default=0)
-    return HORIZON if HORIZON > longest else None
+    return HORIZON if HORIZON > _longest(specs) else None
+
+
+def _longest(specs: Sequence[RunSpec]) -> int:
+    """The most trials of any of ``specs`` (0: none)."""
+    return max((s.n_trials for s in specs), default=0)
 
 
 def horizon_folder(n_trials: int) -> str:

@@ -27,6 +27,7 @@ __all__ = [
     "check_claims",
     "config_stats",
     "summary_markdown",
+    "verdict_counts",
 ]
 
 #: Number of final trials averaged for "mean steps over the last trials".
@@ -544,15 +545,14 @@ def summary_markdown(
         out += [f"![{name}]({name})", "", caption, ""]
     claims = check_claims(results)
     if claims:
-        counts = {v: sum(c.verdict == v for c in claims) for v in (HELD, DEVIATION, NOT_HELD)}
         out += [
             "## The claims of section 4.2",
             "",
-            f"Of {len(claims)} claims: {counts[HELD]} held, {counts[DEVIATION]} held with a "
-            f"deviation, {counts[NOT_HELD]} not held. A claim is held when every check under it "
-            "passes; held with a deviation when its qualitative checks pass but a number of the "
-            "paper's is off (✗ beside the paper's figure and ours); not held when a qualitative "
-            "check fails. Thresholds for 25 runs scale with the number of runs.",
+            f"Of {len(claims)} claims: {verdict_counts(claims)}. A claim is held when every "
+            "check under it passes; held with a deviation when its qualitative checks pass but "
+            "a number of the paper's is off (✗ beside the paper's figure and ours); not held "
+            "when a qualitative check fails. Thresholds for 25 runs scale with the number of "
+            "runs.",
             "",
         ]
         for i, c in enumerate(claims, 1):
@@ -586,6 +586,12 @@ def _same_check(claims: Sequence[Claim], claim: Claim, check: Check) -> Check | 
         if c.text == claim.text and at is not None and len(c.checks) == len(claim.checks):
             return c.checks[at]
     return None
+
+
+def verdict_counts(claims: Sequence[Claim]) -> str:
+    """How many ``claims`` have each verdict: ``"6 held, 2 held with a deviation, 0 not held"``."""
+    counts = [sum(c.verdict == v for c in claims) for v in (HELD, DEVIATION, NOT_HELD)]
+    return f"{counts[0]} held, {counts[1]} held with a deviation, {counts[2]} not held"
 
 
 def _deviation_lines(claims: Sequence[Claim], longer: Sequence[Claim] = ()) -> list[str]:

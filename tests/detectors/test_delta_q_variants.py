@@ -257,6 +257,8 @@ def test_reason_names_the_floor() -> None:
 
 #: The methods whose ΔQ detector's rule is the option ``detector``.
 RULED = ("asf", "agentwise", "asf-contract")
+
+
 def test_default_variant_is_robust() -> None:
     assert DeltaQDetector().variant == "robust"
     assert set(VARIANTS) == {"paper", "robust", "plateau", "gated"}
