@@ -10,7 +10,9 @@ Compiled counterparts exist for:
 
 * the environment: :class:`~asf.envs.GridWorld` with its default rules (any rewards, any layout,
   ``block_other_goals`` and ``free_states`` either way);
-* the learner: :class:`~asf.learners.QLambda` with dense storage, any of ``alpha``, ``gamma``,
+* the learner: :class:`~asf.learners.QLambda` with dense or lazy storage (a lazy table's rows
+  held in a growing pool of array rows with a hash from key to row, so memory follows the keys
+  touched, as on the Python path), any of ``alpha``, ``gamma``,
   ``lam``, ``trace``, ``watkins``, ``trace_cutoff``, ``initial`` (not ``record_by_state`` or
   ``count_visits``);
 * the foci: :class:`~asf.strategies.SingleAgentFocus`, :class:`~asf.strategies.FullStateFocus`,
@@ -54,7 +56,7 @@ from asf.envs.gridworld import GridWorld
 from asf.experiments.runner import RunResult
 from asf.exploration import EpsilonGreedy
 from asf.learners.qlambda import QLambda
-from asf.qtable import DenseTable
+from asf.qtable import DenseTable, LazyTable
 from asf.strategies.paper import FullStateFocus, OneLeapFocus, SingleAgentFocus
 
 __all__ = ["NUMBA_MISSING", "NotCompilable", "compiled_reason", "run_trials_compiled"]
@@ -114,8 +116,14 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
             )
         if type(learner) is not QLambda:
             return f"{who}'s learner {type(learner).__name__} has no compiled counterpart"
-        if learner.storage != "dense" or type(learner.table) is not DenseTable:
+        table = learner.table
+        if (learner.storage, type(table)) not in (("dense", DenseTable), ("lazy", LazyTable)):
             return f"{who}'s learner storage {learner.storage!r} has no compiled counterpart"
+        if type(table) is LazyTable and table.rows._parent is not None:
+            return (
+                f"{who}'s lazy table was refined before this run (its untouched rows read an "
+                "older table), which the compiled engine does not carry"
+            )
         if learner.record_by_state or learner.count_visits:
             return (
                 f"{who}'s learner QLambda(record_by_state or count_visits) has no compiled "
@@ -123,7 +131,7 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
             )
         if learner.n_actions != env.n_actions[i] or learner.table.n_keys != focus.n_keys:
             return f"{who}'s learner does not fit its focus and the world's actions"
-        if type(focus) is OneLeapFocus and not focus.exhausted:
+        if type(focus) is OneLeapFocus and not focus.exhausted and type(table) is DenseTable:
             after = math.prod(sizes) * learner.n_actions
             if after > qtable.DENSE_LIMIT:
                 return (

@@ -7,12 +7,16 @@ table, traces, focus, detector, exploration and counters as the Python path leav
 Array layouts (``N`` agents, ``A`` actions, ``i`` an agent):
 
 * ``q[i, :n_keys * A]``: agent ``i``'s dense table, row-major; capacity for the table after its
-  expansion.
+  expansion. For lazy storage, ``q[i, r * A:(r + 1) * A]`` is row ``r`` of a pool that holds the
+  rows of both stages in the order they were created (stage 0's first); ``rowkey[i, r]`` is its
+  key, and the open-addressing hash ``hkey[i, stage]``/``hrow[i, stage]`` (``-1``: empty) maps a
+  key to its row. The pool grows between kernel calls (status 2).
 * ``off[i, stage, s]``, ``strides[i, stage, s, j]``: the focus map in use (stage 0) and the one
   the one-leap expansion switches to (stage 1): key = ``off + sum_j joint[j] * strides[j]``.
 * ``parents[i, k]``: the stage-0 key that stage-1 key ``k`` refines.
 * traces in insertion order: ``tr_eid``, ``tr_key``, ``tr_act``, ``tr_e``; ``tr_pos[i, eid]`` is
-  the position + 1 of entry id ``eid`` (0: no trace).
+  the position + 1 of entry id ``eid`` (0: no trace). Keys and entry ids here are rows (the key
+  itself for dense storage).
 * detector rings ``win``, ``means``, ``lows``, ``logs`` with starts and lengths in ``dint``.
 """
 
@@ -28,10 +32,11 @@ import numpy.typing as npt
 
 from asf.agent import Agent, ExpansionEvent
 from asf.detectors.delta_q import DeltaQDetector
+from asf.engine.compiled import AG_COLS, AG_ROW0, AG_ROWS, AG_STAGE
 from asf.envs.gridworld import GridWorld
 from asf.experiments.runner import RunResult, TrialRecord
 from asf.learners.qlambda import QLambda
-from asf.qtable import DenseTable
+from asf.qtable import DenseTable, LazyTable
 from asf.stats import Verdict
 from asf.strategies.component import FocusMap, MapRefinement
 from asf.strategies.paper import OneLeapFocus
@@ -87,8 +92,10 @@ class _Uniforms:
             self.rng.random((needed - start) * BLOCK)
 
 
-def _trace_capacity(learner: QLambda, entries: int) -> int:
-    """Most live traces there can be (a bound from the decay and the cutoff)."""
+def _trace_capacity(learner: QLambda, entries: int, steps: int) -> int:
+    """Most live traces there can be: one per update of a trial at most (they are dropped at
+    the start of every trial), and a bound from the decay and the cutoff."""
+    entries = min(entries, steps + 2)
     decay = learner.gamma * learner.lam
     accumulating = learner.trace == "accumulating"
     if decay >= 1.0:
@@ -162,33 +169,57 @@ def run_compiled(
         if type(focus) is OneLeapFocus and not focus.exhausted:
             nxt = focus.map.with_seen(None, focus.others())
         maps.append((focus.map, nxt))
+    lazy = [type(ag.learner.table) is LazyTable for ag in agents]
     cap_keys = [m1.n_keys if m1 is not None else m0.n_keys for m0, m1 in maps]
-    cap_entries = max(cap_keys) * na
+    # dense tables: room for the table after its expansion; lazy ones: a pool of rows
+    cap_dense = max([k for k, z in zip(cap_keys, lazy, strict=True) if not z] or [0])
+    stored = [len(ag.learner.table.rows) if z else 0 for ag, z in zip(agents, lazy, strict=True)]
+    cap = max(max_steps, greedy_cap or 0)
+    pool = _pool_size(max(stored) + cap + 3) if any(lazy) else 0
+    cap_entries = max(cap_dense, pool) * na
     off = np.zeros((n, 2, s_max), dtype=np.int64)
     strides = np.zeros((n, 2, s_max, n), dtype=np.int64)
-    parents = np.zeros((n, max(m1.n_keys if m1 is not None else 1 for _, m1 in maps)), np.int64)
+    n_parents = max(
+        [m1.n_keys for (_, m1), z in zip(maps, lazy, strict=True) if m1 is not None and not z]
+        or [1]
+    )
+    parents = np.zeros((n, n_parents), np.int64)
     nkeys_next = np.zeros(n, dtype=np.int64)
     q = np.zeros((n, cap_entries), dtype=np.float64)
-    lp = np.zeros((n, 4), dtype=np.float64)
-    lflags = np.zeros((n, 2), dtype=np.int64)
-    ag_state = np.zeros((n, 9), dtype=np.int64)
+    lp = np.zeros((n, 5), dtype=np.float64)
+    lflags = np.zeros((n, 3), dtype=np.int64)
+    ag_state = np.zeros((n, AG_COLS), dtype=np.int64)
+    rowkey = np.zeros((n, pool), dtype=np.int64)
+    row_of: list[dict[int, int] | None] = []
     for i, (ag, (m0, m1)) in enumerate(zip(agents, maps, strict=True)):
         _fill_map(off[i, 0], strides[i, 0], m0)
         if m1 is not None:
             _fill_map(off[i, 1], strides[i, 1], m1)
-            par = MapRefinement(m0, m1).parents()
-            parents[i, : len(par)] = par
+            if not lazy[i]:
+                par = MapRefinement(m0, m1).parents()
+                parents[i, : len(par)] = par
             nkeys_next[i] = m1.n_keys
         learner: Any = ag.learner
         table = learner.table
-        q[i, : table.n_keys * na] = table.to_numpy().ravel()
-        lp[i] = (learner.alpha, learner.gamma, learner.lam, learner.trace_cutoff)
-        lflags[i] = (learner.trace == "accumulating", learner.watkins)
+        if lazy[i]:
+            keys = list(table.rows)  # in the order the rows were created
+            rowkey[i, : len(keys)] = keys
+            if keys:
+                q[i, : len(keys) * na] = np.array(list(table.rows.values())).ravel()
+            ag_state[i, AG_ROWS] = len(keys)
+            row_of.append({k: r for r, k in enumerate(keys)})
+        else:
+            q[i, : table.n_keys * na] = table.to_numpy().ravel()
+            row_of.append(None)
+        initial = table.initial if lazy[i] else 0.0
+        lp[i] = (learner.alpha, learner.gamma, learner.lam, learner.trace_cutoff, initial)
+        lflags[i] = (learner.trace == "accumulating", learner.watkins, lazy[i])
         ag_state[i, 0] = ag.agent_steps
         ag_state[i, 6] = m1 is not None
         ag_state[i, 7] = m0.n_keys
+    hkey, hrow = _hash(rowkey, ag_state, lflags)
     t_cap = max(
-        _trace_capacity(ag.learner, k * na)  # type: ignore[arg-type]
+        _trace_capacity(ag.learner, k * na, cap)  # type: ignore[arg-type]
         for ag, k in zip(agents, cap_keys, strict=True)
     )
     tr_eid = np.zeros((n, t_cap), dtype=np.int64)
@@ -229,8 +260,9 @@ def run_compiled(
         lows[i, : len(trend)] = trend
         logs[i, : len(trend)] = [math.log(x) if x > 0.0 else -math.inf for x in trend]
         pairs = st.get("rewards", [])
+        rows_of = row_of[i]
         for k, (key, action, reward) in enumerate(pairs):
-            eid = key * na + action
+            eid = (key if rows_of is None else rows_of[key]) * na + action
             g_last[i, eid] = reward
             g_pos[i, eid] = k + 1
             g_order[i, k] = eid
@@ -276,20 +308,63 @@ def run_compiled(
             dprm, dipr, dint, dflt, win, means, lows, logs, neumaier, eps,
             out_steps, out_ret, out_reached, out_coll, out_qent, ev_int, ev_flt,
             work_i, work_f, work_b, fire_i, fire_f, qtmp, g_last, g_pos, g_order,
+            hkey, hrow, rowkey,
         )  # fmt: skip
         if status == 0:
             break
+        if status == 2:  # a lazy table's pool is nearly full: twice the rows
+            pool = _pool_size(2 * pool)
+            width = max(cap_dense, pool) * na
+            q, tr_pos = _wider(q, width), _wider(tr_pos, width)
+            if gated:
+                g_last, g_pos, g_order = (_wider(x, width) for x in (g_last, g_pos, g_order))
+            rowkey = _wider(rowkey, pool)
+            hkey, hrow = _hash(rowkey, ag_state, lflags)
+            continue
         trial = int(ctl[0])
-        cap = max_steps if trial <= n_trials else int(greedy_cap or 0)
-        uniforms.refill(int(ctl[1]), 2 * n * (cap + 1))
+        cap_t = max_steps if trial <= n_trials else int(greedy_cap or 0)
+        uniforms.refill(int(ctl[1]), 2 * n * (cap_t + 1))
         ctl[1] = 0
     uniforms.finish(int(ctl[1]))
     return _write_back(
         env, agents, n_trials, greedy_cap, maps, dets, q, na, ag_state, last_joint,
         tr_eid, tr_key, tr_act, tr_e, dint, dflt, win, means, lows,
         out_steps, out_ret, out_reached, out_coll, out_qent, ev_int[: ctl[2]], ev_flt,
-        env_pos, env_fin, env_coll, g_last, g_order,
+        env_pos, env_fin, env_coll, g_last, g_order, lazy, rowkey,
     )  # fmt: skip
+
+
+def _fill_rows(table: Any, keys: list[int], values: list[list[float]]) -> None:
+    """Put a lazy table's rows back, in the order they were created (a dict keeps it)."""
+    rows = table.rows
+    rows.clear()
+    rows.update(zip(keys, values, strict=True))
+
+
+def _pool_size(rows: int) -> int:
+    """Rows of a lazy table's pool: a power of two, at least 1024."""
+    return 1 << max(10, (rows - 1).bit_length())
+
+
+def _wider(a: npt.NDArray[Any], width: int) -> npt.NDArray[Any]:
+    """``a`` with its last axis widened to ``width`` (zeros appended)."""
+    out = np.zeros((*a.shape[:-1], width), dtype=a.dtype)
+    out[..., : a.shape[-1]] = a
+    return out
+
+
+def _hash(
+    rowkey: npt.NDArray[np.int64], ag_state: npt.NDArray[np.int64], lflags: npt.NDArray[np.int64]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The lazy tables' hash arrays (two slots per pool row and stage), filled from the rows."""
+    from asf.engine.compiled import rehash
+
+    n, pool = rowkey.shape
+    size = 2 * pool if pool else 1
+    hkey = np.full((n, 2, size), -1, dtype=np.int64)
+    hrow = np.zeros((n, 2, size), dtype=np.int64)
+    rehash(hkey, hrow, rowkey, ag_state, lflags)
+    return hkey, hrow
 
 
 def _ring(buf: npt.NDArray[np.float64], start: int, length: int, cap: int) -> list[float]:
@@ -328,7 +403,10 @@ def _write_back(
     env_coll: npt.NDArray[np.int64],
     g_last: npt.NDArray[np.float64],
     g_order: npt.NDArray[np.int64],
+    lazy: list[bool],
+    rowkey: npt.NDArray[np.int64],
 ) -> RunResult:
+    tables0 = [ag.learner.table for ag in agents]
     # expansions: the Python foci expand as they did in the kernel, and give their accounts
     for e, row in enumerate(ev_int.tolist()):
         i, trial, step, agent_step, before, after, held, n_trend, count, bad = row
@@ -338,20 +416,37 @@ def _write_back(
         reason = _reason(det, held, n_trend, bad, ev_flt[e].tolist())
         refinement = ag.focus.expand(Verdict(None, count, reason))
         assert refinement is not None and refinement.n_keys_after == after
+        if lazy[i]:  # a new lazy table over the old one (filled below); a dense one is rebuilt
+            ag.learner.refine(refinement)
         ag.expansions.append(
             ExpansionEvent(i, trial, step, agent_step, before, after, refinement.describe(), reason)
         )
     ran_greedy = greedy_cap is not None
     for i, ag in enumerate(agents):
         learner: Any = ag.learner
-        nk = int(ag_state[i, 7])
-        table = DenseTable.from_array(q[i, : nk * na].reshape(nk, na))
+        keys: list[int] | None = None
+        if lazy[i]:
+            n_rows = int(ag_state[i, AG_ROWS])
+            split = int(ag_state[i, AG_ROW0]) if ag_state[i, AG_STAGE] == 1 else n_rows
+            values = q[i, : n_rows * na].reshape(n_rows, na).tolist()
+            keys = rowkey[i, :n_rows].tolist()
+            _fill_rows(tables0[i], keys[:split], values[:split])
+            if split < n_rows:
+                _fill_rows(learner.table, keys[split:], values[split:])
+            table = learner.table
+        else:
+            nk = int(ag_state[i, 7])
+            table = DenseTable.from_array(q[i, : nk * na].reshape(nk, na))
         learner.load_state_dict({"visits": []}, table)
         rows = table.rows
         traces = learner._traces
+        accumulating = learner.trace == "accumulating"
         for t in range(int(ag_state[i, 8])):
-            key = int(tr_key[i, t])
-            traces[int(tr_eid[i, t])] = [rows[key], int(tr_act[i, t]), float(tr_e[i, t]), key]
+            r = int(tr_key[i, t])
+            key = r if keys is None else keys[r]
+            action = int(tr_act[i, t])
+            eid = key * na + action if accumulating else key
+            traces[eid] = [rows[key], action, float(tr_e[i, t]), key]
         learner._trial_step[0] = int(ag_state[i, 4])
         det = dets[i]
         if det is not None:
@@ -372,7 +467,11 @@ def _write_back(
                 state["trend"] = _ring(lows[i], d[4], d[5], _span(det))
             if det.variant == "gated":
                 state["rewards"] = [
-                    [eid // na, eid % na, float(g_last[i, eid])]
+                    [
+                        eid // na if keys is None else keys[eid // na],
+                        eid % na,
+                        float(g_last[i, eid]),
+                    ]
                     for eid in g_order[i, : d[10]].tolist()
                 ]
                 state["inconsistent"] = d[11]

@@ -78,6 +78,15 @@ AG_STAGE = 5  # which focus map is in use (0 current, 1 after the expansion)
 AG_CAN_EXPAND = 6  # 1 while the focus is not exhausted
 AG_NKEYS = 7  # keys of the current table
 AG_TRACES = 8  # live traces
+AG_ROWS = 9  # lazy storage: rows of the pool in use (both stages)
+AG_ROW0 = 10  # lazy storage: first row of the current stage's table
+AG_COLS = 11
+
+# Learner flags ``lflags`` columns and parameters ``lp`` columns.
+LF_ACCUMULATING = 0
+LF_WATKINS = 1
+LF_LAZY = 2
+LP_INITIAL = 4  # lazy storage: the value of a row that has no parent
 
 # Detector integer state ``dint`` columns (deques as rings: start and length).
 D_WIN_START = 0
@@ -181,6 +190,94 @@ def _key(off: I64, strides: I64, i: int, stage: int, joint: I64, n: int) -> int:
     return int(k)
 
 
+#: Multiplier of the lazy tables' hash (``key * HASH_MUL``, high bits folded in).
+HASH_MUL = 6364136223846793005
+
+
+@_jit
+def _slot(key: int, mask: int) -> int:
+    h = key * HASH_MUL
+    return int((h ^ (h >> 29)) & mask)
+
+
+@_jit
+def _probe(hkey: I64, i: int, stage: int, key: int) -> int:
+    """The slot of ``key`` in agent ``i``'s lazy hash of ``stage``, or the empty slot where it
+    goes (linear probing)."""
+    mask = hkey.shape[2] - 1
+    s = _slot(key, mask)
+    while hkey[i, stage, s] != key and hkey[i, stage, s] != -1:
+        s = (s + 1) & mask
+    return s
+
+
+@_jit
+def _find(hkey: I64, hrow: I64, i: int, stage: int, key: int) -> int:
+    """The row of ``key`` in agent ``i``'s lazy table of ``stage``, or -1 if not stored."""
+    s = _probe(hkey, i, stage, key)
+    return int(hrow[i, stage, s]) if hkey[i, stage, s] == key else -1
+
+
+@_jit
+def rehash(hkey: I64, hrow: I64, rowkey: I64, ag: I64, lflags: I64) -> None:
+    """Fill the (empty, ``-1``) hash arrays from the rows of every lazy table."""
+    for i in range(ag.shape[0]):
+        if lflags[i, LF_LAZY] == 0:
+            continue
+        split = ag[i, AG_ROW0] if ag[i, AG_STAGE] == 1 else ag[i, AG_ROWS]
+        for r in range(ag[i, AG_ROWS]):
+            stage = 0 if r < split else 1
+            s = _probe(hkey, i, stage, rowkey[i, r])
+            hkey[i, stage, s] = rowkey[i, r]
+            hrow[i, stage, s] = r
+
+
+@_jit
+def _row(
+    q: F64,
+    i: int,
+    na: int,
+    key: int,
+    joint: I64,
+    ag: I64,
+    lflags: I64,
+    lp: F64,
+    off: I64,
+    strides: I64,
+    hkey: I64,
+    hrow: I64,
+    rowkey: I64,
+) -> int:
+    """The row of ``key`` in agent ``i``'s table (``rows[key]``): the key itself for dense
+    storage; for lazy storage its row in the pool, created on first touch as
+    ``_LazyRows.__missing__`` creates it -- a copy of the parent's row (the stage-0 key of the
+    same joint state ``joint``) if the parent table holds one, else the initial value.
+    The caller guarantees a free row (the check at the start of a trial)."""
+    if lflags[i, LF_LAZY] == 0:
+        return key
+    stage = ag[i, AG_STAGE]
+    s = _probe(hkey, i, stage, key)
+    if hkey[i, stage, s] == key:
+        return int(hrow[i, stage, s])
+    r = ag[i, AG_ROWS]
+    hkey[i, stage, s] = key
+    hrow[i, stage, s] = r
+    rowkey[i, r] = key
+    ag[i, AG_ROWS] = r + 1
+    base = r * na
+    p = -1
+    if stage == 1:
+        p = _find(hkey, hrow, i, 0, _key(off, strides, i, 0, joint, joint.shape[0]))
+    if p >= 0:
+        for a in range(na):
+            q[i, base + a] = q[i, p * na + a]
+    else:
+        init = lp[i, LP_INITIAL]
+        for a in range(na):
+            q[i, base + a] = init
+    return int(r)
+
+
 @_jit
 def _clear_traces(ag: I64, tr_eid: I64, tr_pos: I64, i: int) -> None:
     for t in range(ag[i, AG_TRACES]):
@@ -193,10 +290,10 @@ def _update(
     q: F64,
     i: int,
     na: int,
-    key: int,
+    row: int,
     action: int,
     reward: float,
-    next_key: int,
+    next_row: int,
     next_greedy: bool,
     terminal: bool,
     lp: F64,
@@ -210,26 +307,28 @@ def _update(
 ) -> tuple[float, int]:
     """``QLambda.update``: returns ``(abs_change, n_changed)``.
 
-    The traces are kept in insertion order (``tr_*`` rows, ``tr_pos`` maps an entry id to its
-    position + 1), as the Python dictionary keeps them: an entry updated in place keeps its
-    place, a dropped one that comes back goes to the end.
+    ``row`` and ``next_row`` are the rows of the two keys (:func:`_row`; the keys themselves for
+    dense storage); entry ids and ``tr_key`` are in rows too. The traces are kept in insertion
+    order (``tr_*`` rows, ``tr_pos`` maps an entry id to its position + 1), as the Python
+    dictionary keeps them: an entry updated in place keeps its place, a dropped one that comes
+    back goes to the end.
     """
     alpha = lp[i, 0]
     gamma = lp[i, 1]
-    base = key * na
+    base = row * na
     if terminal:
         delta = reward - q[i, base + action]
     else:
-        delta = reward + gamma * _row_max(q, i, next_key * na, na) - q[i, base + action]
-    accumulating = lflags[i, 0] != 0
-    eid = key * na + action if accumulating else key
+        delta = reward + gamma * _row_max(q, i, next_row * na, na) - q[i, base + action]
+    accumulating = lflags[i, LF_ACCUMULATING] != 0
+    eid = row * na + action if accumulating else row
     p = tr_pos[i, eid]
     if p == 0:
         n = ag[i, AG_TRACES]
         if n >= tr_eid.shape[1]:
             raise RuntimeError("asf.engine: eligibility-trace capacity exceeded")
         tr_eid[i, n] = eid
-        tr_key[i, n] = key
+        tr_key[i, n] = row
         tr_act[i, n] = action
         tr_e[i, n] = 1.0
         tr_pos[i, eid] = n + 1
@@ -240,7 +339,7 @@ def _update(
         tr_act[i, p - 1] = action
         tr_e[i, p - 1] = 1.0
     ad = alpha * delta
-    cut = terminal or (lflags[i, 1] != 0 and not next_greedy)
+    cut = terminal or (lflags[i, LF_WATKINS] != 0 and not next_greedy)
     total = 0.0
     changed = 0
     n = ag[i, AG_TRACES]
@@ -490,6 +589,7 @@ def _expand(
     i: int,
     na: int,
     ag: I64,
+    lflags: I64,
     nkeys_next: I64,
     parents: I64,
     tr_eid: I64,
@@ -501,15 +601,19 @@ def _expand(
     g_order: I64,
 ) -> None:
     """The one-leap expansion: every new key's row copied from its parent's (eq. 3.3); traces
-    dropped, the detector reset, the focus exhausted."""
+    dropped, the detector reset, the focus exhausted. A lazy table copies nothing here: its new
+    stage starts empty and copies a parent's row when a key is first touched (:func:`_row`)."""
     before = ag[i, AG_NKEYS]
     after = nkeys_next[i]
-    for k in range(before * na):
-        qtmp[k] = q[i, k]
-    for k in range(after):
-        p = parents[i, k]
-        for a in range(na):
-            q[i, k * na + a] = qtmp[p * na + a]
+    if lflags[i, LF_LAZY] != 0:
+        ag[i, AG_ROW0] = ag[i, AG_ROWS]
+    else:
+        for k in range(before * na):
+            qtmp[k] = q[i, k]
+        for k in range(after):
+            p = parents[i, k]
+            for a in range(na):
+                q[i, k * na + a] = qtmp[p * na + a]
     ag[i, AG_NKEYS] = after
     ag[i, AG_STAGE] = 1
     ag[i, AG_CAN_EXPAND] = 0
@@ -658,12 +762,16 @@ def run_kernel(
     g_last: F64,
     g_pos: I64,
     g_order: I64,
+    hkey: I64,
+    hrow: I64,
+    rowkey: I64,
 ) -> int:
     """Run trials ``ctl[0] ..`` of ``runner._run``: learning trials ``1 .. n_trials``, then the
     greedy trial ``n_trials + 1`` if ``greedy_cap > 0``.
 
     Returns 0 when every trial has run, 1 when the uniforms left might not cover the next trial
-    (``ctl[0]`` is then that trial; refill ``u`` from ``ctl[1]`` on and call again).
+    (``ctl[0]`` is then that trial; refill ``u`` from ``ctl[1]`` on and call again), 2 when a
+    lazy table might run out of rows in it (grow the pool and the hash arrays, call again).
     """
     n = starts.shape[0]
     last_trial = n_trials + 1 if greedy_cap > 0 else n_trials
@@ -687,6 +795,10 @@ def run_kernel(
         # at most two uniforms per decision, one decision per agent and step (and at the start)
         if u.shape[0] - ctl[CTL_UPOS] < 2 * n * (cap + 1):
             return 1
+        # at most one new row per decision, and one after an expansion
+        for i in range(n):
+            if lflags[i, LF_LAZY] != 0 and ag[i, AG_ROWS] + cap + 3 > rowkey.shape[1]:
+                return 2
         # env.reset
         for i in range(n):
             env_pos[i] = starts[i]
@@ -701,7 +813,9 @@ def run_kernel(
             ag[i, AG_KEY] = key
             for j in range(n):
                 last_joint[i, j] = env_pos[j]
-            base = key * na
+            base = na * _row(
+                q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
+            )
             if learn:
                 a, _g = _select(q, i, base, na, eps[i, trial], u, ctl)
             else:
@@ -751,7 +865,9 @@ def run_kernel(
                         reached[i] = True
                         continue
                     key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
-                    base = key * na
+                    base = na * _row(
+                        q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
+                    )
                     a = _greedy(q, i, base, na, _row_max(q, i, base, na), u, ctl)
                     ag[i, AG_ACTION] = a
                     actions[i] = a
@@ -760,7 +876,10 @@ def run_kernel(
                     continue
                 ag[i, AG_STEPS] += 1
                 if here:
-                    k0 = ag[i, AG_KEY]
+                    k0 = _row(
+                        q, i, na, ag[i, AG_KEY], last_joint[i], ag, lflags, lp, off, strides,
+                        hkey, hrow, rowkey,
+                    )  # fmt: skip
                     total, changed = _update(
                         q, i, na, k0, ag[i, AG_ACTION], r, k0, False, True,
                         lp, lflags, ag, tr_eid, tr_key, tr_act, tr_e, tr_pos,
@@ -771,26 +890,31 @@ def run_kernel(
                     ) and ag[i, AG_CAN_EXPAND] != 0:  # fmt: skip
                         _record_event(i, trial, ag, nkeys_next, ctl, ev_int, ev_flt, fire_i, fire_f)
                         _expand(
-                            q, qtmp, i, na, ag, nkeys_next, parents, tr_eid, tr_pos, dipr, dint,
-                            dflt, g_pos, g_order,
+                            q, qtmp, i, na, ag, lflags, nkeys_next, parents, tr_eid, tr_pos, dipr,
+                            dint, dflt, g_pos, g_order,
                         )  # fmt: skip
                     actions[i] = 0
                     reached[i] = True
                     continue
                 key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
-                a, greedy = _select(q, i, key * na, na, eps[i, trial], u, ctl)
+                rn = _row(q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey)
+                a, greedy = _select(q, i, rn * na, na, eps[i, trial], u, ctl)
+                r0 = _row(
+                    q, i, na, ag[i, AG_KEY], last_joint[i], ag, lflags, lp, off, strides,
+                    hkey, hrow, rowkey,
+                )  # fmt: skip
                 total, changed = _update(
-                    q, i, na, ag[i, AG_KEY], ag[i, AG_ACTION], r, key, greedy, False,
+                    q, i, na, r0, ag[i, AG_ACTION], r, rn, greedy, False,
                     lp, lflags, ag, tr_eid, tr_key, tr_act, tr_e, tr_pos,
                 )  # fmt: skip
                 if _det_observe(
-                    i, total, changed, ag[i, AG_KEY] * na + ag[i, AG_ACTION], r, dprm, dipr, dint,
+                    i, total, changed, r0 * na + ag[i, AG_ACTION], r, dprm, dipr, dint,
                     dflt, win, means, lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f,
                 ) and ag[i, AG_CAN_EXPAND] != 0:  # fmt: skip
                     _record_event(i, trial, ag, nkeys_next, ctl, ev_int, ev_flt, fire_i, fire_f)
                     _expand(
-                        q, qtmp, i, na, ag, nkeys_next, parents, tr_eid, tr_pos, dipr, dint, dflt,
-                        g_pos, g_order,
+                        q, qtmp, i, na, ag, lflags, nkeys_next, parents, tr_eid, tr_pos, dipr,
+                        dint, dflt, g_pos, g_order,
                     )  # fmt: skip
                     key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
                 ag[i, AG_KEY] = key
@@ -811,6 +935,9 @@ def run_kernel(
         for i in range(n):
             out_ret[t, i] = returns[i]
             out_reached[t, i] = reached[i]
-            out_qent[t, i] = ag[i, AG_NKEYS] * na
+            if lflags[i, LF_LAZY] != 0:
+                out_qent[t, i] = (ag[i, AG_ROWS] - ag[i, AG_ROW0]) * na
+            else:
+                out_qent[t, i] = ag[i, AG_NKEYS] * na
         ctl[CTL_TRIAL] = trial + 1
     return 0

@@ -118,8 +118,9 @@ def _check_storage(_inst: Any, _attr: Any, value: str) -> None:
 
 #: Engines a run can take (:attr:`RunSpec.engine`).
 ENGINES = ("auto", "python", "compiled")
-#: ``engine="auto"`` keeps runs whose agents start with more Q-table keys than this (summed) on
-#: the Python path: the compiled engine converts the tables to arrays and back on every run.
+#: ``engine="auto"`` keeps runs whose agents start with more Q-table rows than this (summed) on
+#: the Python path: the compiled engine converts the tables to arrays and back on every run
+#: (a dense table holds a row per key, a lazy one only the rows touched).
 AUTO_MAX_KEYS = 200_000
 
 
@@ -542,10 +543,11 @@ def _compiled(
     reason = engine_reason(spec, env, agents)
     if reason is None and spec.engine == "auto":
         # the compiled engine turns the Python tables into arrays and back on every run: for
-        # 10^6 keys that costs seconds, more than a short run's steps (benchmarks/run.py, p2)
-        keys = sum(ag.learner.table.n_keys for ag in agents)
+        # 10^6 rows that costs seconds, more than a short run's steps (benchmarks/run.py, p2);
+        # a lazy table holds only the rows touched
+        keys = sum(ag.learner.table.n_entries // ag.learner.table.n_actions for ag in agents)
         if keys > AUTO_MAX_KEYS:
-            reason = f"{keys:,} Q-table keys: converting them would cost more than compiling saves"
+            reason = f"{keys:,} Q-table rows: converting them would cost more than compiling saves"
     if reason is None:
         return True
     if spec.engine == "compiled":

@@ -63,8 +63,11 @@ def agent_state(ag: Agent) -> dict[str, Any]:
     """Everything of an agent that a run changes."""
     learner: Any = ag.learner
     traces = {k: (v[1], v[2], v[3], list(v[0])) for k, v in learner._traces.items()}
+    table = learner.table
     return {
-        "q": learner.table.to_numpy(),
+        "q": table.to_numpy(),
+        # a lazy table: which rows are held, in the order they were created, and its parents'
+        "rows": (type(table).__name__, table.n_entries, _row_order(table)),
         "n_keys": (learner.n_keys, learner.table.n_keys, ag.focus.n_keys),
         "focus": ag.focus.state_dict(),
         "exhausted": ag.focus.exhausted,
@@ -76,6 +79,17 @@ def agent_state(ag: Agent) -> dict[str, Any]:
     }
 
 
+def _row_order(table: Any) -> list[Any]:
+    """A lazy table's rows in the order they were created, then its parent table's (the one
+    it reads untouched rows from), and so on; nothing for a dense table."""
+    out = []
+    rows = table.rows
+    while isinstance(rows, dict):
+        out.append([(k, v) for k, v in rows.items()])
+        rows = getattr(rows, "_parent_rows", None)
+    return out
+
+
 def assert_same_agents(xs: list[Agent], ys: list[Agent]) -> None:
     for x, y in zip(xs, ys, strict=True):
         sx, sy = agent_state(x), agent_state(y)
@@ -85,10 +99,17 @@ def assert_same_agents(xs: list[Agent], ys: list[Agent]) -> None:
 
 
 def run_both(
-    name: str, method: str | Method, params: dict[str, Any], seed: int, n_trials: int, **kw: Any
+    name: str,
+    method: str | Method,
+    params: dict[str, Any],
+    seed: int,
+    n_trials: int,
+    storage: str = "dense",
+    **kw: Any,
 ) -> tuple[Any, Any]:
     env_py, env_c = world(name), world(name)
-    ag_py, ag_c = make_agents(env_py, method, params), make_agents(env_c, method, params)
+    ag_py = make_agents(env_py, method, params, storage=storage)
+    ag_c = make_agents(env_c, method, params, storage=storage)
     assert compiled_reason(env_c, ag_c) is None
     rng_py, rng_c = np.random.default_rng(seed), np.random.default_rng(seed)
     res_py = run_trials(env_py, ag_py, n_trials, rng_py, **kw)
@@ -99,9 +120,12 @@ def run_both(
 @pytest.mark.parametrize("name", WORLDS)
 @pytest.mark.parametrize(("method", "params"), CASES, ids=lambda c: str(c))
 @pytest.mark.parametrize("seed", SEEDS)
-def test_bit_identical(name: str, method: str, params: dict[str, Any], seed: int) -> None:
+@pytest.mark.parametrize("storage", ["dense", "lazy"])
+def test_bit_identical(
+    name: str, method: str, params: dict[str, Any], seed: int, storage: str
+) -> None:
     n_trials = 40 + 30 * seed  # 40, 70, 100
-    py, c = run_both(name, method, params, seed, n_trials, greedy_cap=100)
+    py, c = run_both(name, method, params, seed, n_trials, storage, greedy_cap=100)
     assert_same_result(py[0], c[0])
     assert_same_agents(py[1], c[1])
     # the environment and the generator are left where the Python path leaves them
@@ -182,7 +206,7 @@ def test_verdicts_on_an_exhausted_focus() -> None:
         focus=SingleAgentFocus,
         detector=Component(DeltaQDetector, fixed={"variant": "paper", "w": 32, "sigma": 4}),
     )
-    py, c = run_both("b", method, {}, 2, 40, greedy_cap=30)  # type: ignore[arg-type]
+    py, c = run_both("b", method, {}, 2, 40, greedy_cap=30)
     assert_same_result(py[0], c[0])
     assert_same_agents(py[1], c[1])
 
@@ -197,3 +221,44 @@ def test_default_rules_options(options: dict[str, Any]) -> None:
     b = run_trials_compiled(env_c, ag_c, 50, np.random.default_rng(4), greedy_cap=100)
     assert_same_result(a, b)
     assert_same_agents(ag_py, ag_c)
+
+
+def test_lazy_pool_grows() -> None:
+    """A lazy table that outgrows its first pool of rows (status 2: the pool doubles)."""
+    layout = """
+    0......a
+    ........
+    ...##...
+    2......c
+    1......b
+    """
+    env_py, env_c = GridWorld(layout), GridWorld(layout)
+    ag_py = make_agents(env_py, "full", storage="lazy")
+    ag_c = make_agents(env_c, "full", storage="lazy")
+    a = run_trials(env_py, ag_py, 30, np.random.default_rng(6), max_steps=400, greedy_cap=50)
+    b = run_trials_compiled(env_c, ag_c, 30, np.random.default_rng(6), max_steps=400, greedy_cap=50)
+    assert max(a.q_entries) // env_py.n_actions[0] > 4 * 1024  # several doublings of 1024 rows
+    assert_same_result(a, b)
+    assert_same_agents(ag_py, ag_c)
+
+
+def test_lazy_continued_runs() -> None:
+    """Lazy agents carried over: rows created in one run are found again in the next; after an
+    expansion (a lazy table over an older one) the next run takes the Python path."""
+    env_py, env_c = world("b"), world("b")
+    ag_py, ag_c = (
+        make_agents(env_py, "asf", storage="lazy"),
+        make_agents(env_c, "asf", storage="lazy"),
+    )
+    rng_py, rng_c = np.random.default_rng(1), np.random.default_rng(1)
+    expanded = False
+    for n_trials in (5, 10, 15, 20, 25):
+        a = run_trials(env_py, ag_py, n_trials, rng_py, greedy_cap=60)
+        if compiled_reason(env_c, ag_c) is None:
+            b = run_trials_compiled(env_c, ag_c, n_trials, rng_c, greedy_cap=60)
+        else:
+            expanded = True
+            b = run_trials(env_c, ag_c, n_trials, rng_c, greedy_cap=60)
+        assert_same_result(a, b)
+        assert_same_agents(ag_py, ag_c)
+    assert expanded

@@ -107,7 +107,13 @@ def test_auto_keeps_huge_tables_on_the_python_path(caplog: pytest.LogCaptureFixt
     try:
         with caplog.at_level(logging.DEBUG, logger="asf"):
             auto = run_one(spec, 0)
-        assert "1,250 Q-table keys: converting them would cost more" in caplog.text
+        assert "1,250 Q-table rows: converting them would cost more" in caplog.text
+        caplog.clear()
+        # a lazy table holds only the rows touched: none at the start, so it compiles
+        lazy = RunSpec(world="b", method="full", n_runs=1, n_trials=2, storage="lazy")
+        with caplog.at_level(logging.DEBUG, logger="asf"):
+            run_one(lazy, 0)
+        assert "Python path" not in caplog.text
         compiled = run_one(
             RunSpec(world="b", method="full", n_runs=1, n_trials=2, engine="compiled"), 0
         )

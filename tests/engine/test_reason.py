@@ -12,6 +12,7 @@ import asf.engine
 from asf.engine import NUMBA_MISSING, NotCompilable, compiled_reason, run_trials_compiled
 from asf.envs import GridWorld, world
 from asf.experiments import make_agents
+from asf.stats import Verdict
 from asf.strategies import OneLeapFocus
 
 
@@ -46,14 +47,32 @@ def test_reason_names_region_focus() -> None:
 @pytest.mark.usefixtures("numba_present")
 def test_reason_other_parts() -> None:
     env = world("b")
-    lazy = compiled_reason(env, make_agents(env, "asf", storage="lazy"))
-    assert lazy == "agent 0's learner storage 'lazy' has no compiled counterpart"
+    assert compiled_reason(env, make_agents(env, "asf", storage="lazy")) is None
     cq = GridWorld(world("b").layout, rules="cq")
     assert "rules" in str(compiled_reason(cq, make_agents(cq, "single")))
     agentwise = compiled_reason(env, make_agents(env, "agentwise"))
     assert agentwise == "agent 0's focus AgentwiseFocus has no compiled counterpart"
     for method in ("single", "full", "asf"):
         assert compiled_reason(env, make_agents(env, method)) is None
+
+
+@pytest.mark.usefixtures("numba_present")
+def test_reason_names_a_refined_lazy_table() -> None:
+    """A lazy table refined before the run reads an older table for its untouched rows."""
+    env = world("b")
+    agents = make_agents(env, "asf", storage="lazy")
+    learner = agents[1].learner
+    refinement = agents[1].focus.expand(Verdict(None, 0, "a test"))
+    assert refinement is not None
+    learner.refine(refinement)
+    reason = compiled_reason(env, agents)
+    assert reason is not None and reason.startswith("agent 1's lazy table was refined before")
+    # the same agent on dense storage compiles
+    agents = make_agents(env, "asf")
+    dense = agents[1].focus.expand(Verdict(None, 0, "a test"))
+    assert dense is not None
+    agents[1].learner.refine(dense)
+    assert compiled_reason(env, agents) is None
 
 
 @pytest.mark.usefixtures("numba_present")
