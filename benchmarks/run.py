@@ -17,9 +17,10 @@ in the same process or the same command as its baseline, interleaved):
     same algorithm (``minimal_numba.py``), per method (single, full, asf with the literal rule,
     which the loops implement), world (b); trajectories checked identical.
 ``p2_step_cost_large_over_small``
-    seconds per agent-step at a joint table of 10^6 keys (3 agents on 10 x 10, method full) over
-    a 125-entry one (world (b), method single), for each engine; beside it the mean number of live
-    traces per update, the algorithm's part of the growth.
+    seconds per agent-step at a joint table of 10^6 keys (3 agents on 10 x 10, method full;
+    dense for the Python engine, lazy for the compiled one) over a 125-entry one (world (b),
+    method single), for each engine; beside it the mean number of live traces per update, and
+    the same ratio with one live trace (lam = 0): the algorithm's part of the growth and ours.
 ``p3_peak_rss_mb_4_agents_10x10``
     peak resident memory of one run of 4 agents on 10 x 10, one-leap with the literal rule (it
     expands), lazy storage, in a fresh process.
@@ -147,10 +148,18 @@ def p1c(repeats: int, seeds: list[int]) -> dict[str, Any]:
     return out
 
 
-def _run_cost(env_factory: Any, method: str, trials: int, seed: int, compiled: bool) -> tuple:
+def _run_cost(
+    env_factory: Any,
+    method: str,
+    trials: int,
+    seed: int,
+    compiled: bool,
+    storage: str = "dense",
+    params: dict[str, Any] | None = None,
+) -> tuple:
     """(seconds, agent-steps) of one run, agents built outside the timed part."""
     env = env_factory()
-    agents = make_agents(env, method)
+    agents = make_agents(env, method, params, storage=storage)
     if compiled and compiled_reason(env, agents) is not None:
         raise RuntimeError(compiled_reason(env, agents))
     run = run_trials_compiled if compiled else run_trials
@@ -160,16 +169,17 @@ def _run_cost(env_factory: Any, method: str, trials: int, seed: int, compiled: b
     return time.perf_counter() - t0, sum(a.agent_steps for a in agents)
 
 
-def _per_step(env_factory: Any, method: str, trials: tuple[int, int], compiled: bool) -> float:
+def _per_step(
+    env_factory: Any, method: str, trials: tuple[int, int], compiled: bool, **kw: Any
+) -> float:
     """Seconds per agent-step at the margin: the extra time of the longer of two runs of the same
-    seed over its extra agent-steps. A run's fixed costs -- for the compiled engine, turning a
-    Python table of 10^6 rows into arrays and back -- cancel out."""
-    s1, n1 = _run_cost(env_factory, method, trials[0], 0, compiled)
-    s2, n2 = _run_cost(env_factory, method, trials[1], 0, compiled)
+    seed over its extra agent-steps. A run's fixed costs (building arrays, compiling) cancel."""
+    s1, n1 = _run_cost(env_factory, method, trials[0], 0, compiled, **kw)
+    s2, n2 = _run_cost(env_factory, method, trials[1], 0, compiled, **kw)
     return (s2 - s1) / (n2 - n1)
 
 
-def _live_traces(env_factory: Any, method: str, trials: int, seed: int) -> float:
+def _live_traces(env_factory: Any, method: str, trials: int, seed: int, **kw: Any) -> float:
     """Mean number of live traces after an update (the Python engine's QLambda, patched at
     class level for the one run)."""
     from asf.learners.qlambda import QLambda
@@ -183,7 +193,7 @@ def _live_traces(env_factory: Any, method: str, trials: int, seed: int) -> float
         return out
 
     env = env_factory()
-    agents = make_agents(env, method)
+    agents = make_agents(env, method, kw.get("params"), storage=kw.get("storage", "dense"))
     QLambda.update = counting  # type: ignore[method-assign]
     try:
         run_trials(env, agents, trials, np.random.default_rng(seed), max_steps=300)
@@ -192,56 +202,92 @@ def _live_traces(env_factory: Any, method: str, trials: int, seed: int) -> float
     return statistics.fmean(live)
 
 
+def _loop_per_step(layout: str, method: str, trials: tuple[int, int], lam: float) -> float:
+    """:func:`_per_step` of the plain numba loop (``minimal_numba.py``)."""
+    cost = []
+    for n_trials in trials:
+        t0 = time.perf_counter()
+        _, steps, _ = run_minimal_numba(layout, method, n_trials, 0, max_steps=300, lam=lam)
+        cost.append((time.perf_counter() - t0, steps))
+    return (cost[1][0] - cost[0][0]) / (cost[1][1] - cost[0][1])
+
+
 def p2(repeats: int) -> dict[str, Any]:
     """Per-step cost at a 10^6-key joint table over a 125-entry table, each engine.
 
-    The Python engine's is the marginal cost (two run lengths of the same seed). The compiled
-    engine's cannot be measured that way yet: each run turns the agents' Python tables into
-    arrays and back, which for a 10^6-key table costs more than all the run's steps; that fixed
-    cost is reported instead (``compiled_fixed_seconds_large``: a 3-trial run)."""
-    small = ("single", lambda: paper_world("b"), (20, 60))
-    large = ("full", lambda: GridWorld(LARGE), (3, 30))
-    ratios = []
-    for _ in range(repeats):
-        a = _per_step(small[1], small[0], small[2], False)
-        b = _per_step(large[1], large[0], large[2], False)
-        ratios.append(b / a)
-    fixed = [_run_cost(large[1], large[0], 3, 0, True)[0] for _ in range(repeats)]
-    steps = _run_cost(large[1], large[0], 3, 0, False)
-    return {
-        "python": median(ratios),
-        "compiled": None,
-        "compiled_fixed_seconds_large": median(fixed),
-        "python_seconds_large_3_trials": steps[0],
-        "agent_steps_large_3_trials": steps[1],
-        "live_traces_small": _live_traces(small[1], small[0], small[2][1], 0),
-        "live_traces_large": _live_traces(large[1], large[0], large[2][1], 0),
-        "table_keys_large": 10**6,
+    Marginal costs (two run lengths of the same seed), the two tables' runs interleaved. The
+    Python engine's large table is dense (its rows are Python lists either way); the compiled
+    engine's is lazy, as a dense 10^6-key table costs seconds to convert per run. The same
+    ratios with lam = 0 (one live trace per update) separate asf's part of the growth (memory
+    traffic, hashing) from the algorithm's (more live traces per update on the larger table);
+    the plain numba loop's ratios on the same tables say what the machine's memory costs.
+    """
+    small = ("single", lambda: paper_world("b"))
+    large = ("full", lambda: GridWorld(LARGE))
+    cases = {
+        "python": (False, "dense", (20, 60), (3, 30)),
+        "compiled": (True, "lazy", (50, 1000), (3, 60)),
     }
+    _run_cost(small[1], "asf", 3, 0, True, "lazy")  # compile, or load the cache, first
+    out: dict[str, Any] = {}
+    for name, (compiled, storage, t_small, t_large) in cases.items():
+        for suffix, params in (("", None), ("_one_trace", {"lam": 0.0})):
+            kw = {"storage": storage, "params": params}
+            ratios = []
+            for _ in range(repeats):
+                a = _per_step(small[1], small[0], t_small, compiled, **kw)
+                b = _per_step(large[1], large[0], t_large, compiled, **kw)
+                ratios.append(b / a)
+            out[name + suffix] = median(ratios)
+    warm_up()
+    # the plain numba loop (dense arrays) on the same two tables: what the machine's memory does
+    for suffix, lam in (("", 0.5), ("_one_trace", 0.0)):
+        ratios = []
+        for _ in range(repeats):
+            a = _loop_per_step(PAPER_WORLDS["b"], "single", (50, 1000), lam)
+            b = _loop_per_step(LARGE, "full", (3, 60), lam)
+            ratios.append(b / a)
+        out["numba_loop" + suffix] = median(ratios)
+    out["live_traces_small"] = _live_traces(small[1], small[0], 60, 0)
+    out["live_traces_large"] = _live_traces(large[1], large[0], 30, 0)
+    out["table_keys_large"] = 10**6
+    return out
 
 
-def p3() -> float:
+def p3(compiled: bool) -> dict[str, float]:
     """Peak RSS (MB) of one 4-agent 10 x 10 one-leap lazy run, in a fresh process: its own
-    high-water mark (``VmHWM``, reset by exec; ``ru_maxrss`` would start at the parent's)."""
+    high-water mark (``VmHWM``, reset by exec; ``ru_maxrss`` would start at the parent's), and
+    the same process's high-water mark before that run (``before``: after the imports and, for
+    the compiled engine, a 2-trial run of world (b) that loads numba and its compiled code)."""
+    run = "run_trials_compiled" if compiled else "run_trials"
     code = (
         "import sys, resource, numpy as np, attrs\n"
         "sys.path.insert(0, 'benchmarks')\n"
         "from bench_memory import LAYOUTS\n"
         "from bench_step import literal_detectors\n"
-        "from asf.envs import GridWorld\n"
+        "from asf.envs import GridWorld, paper_world\n"
         "from asf.experiments import make_agents, run_trials\n"
+        "from asf.engine import run_trials_compiled\n"
+        "def hwm():\n"
+        "    lines = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')]\n"
+        "    return lines[0].split()[1] if lines else "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "if %r:\n"
+        "    small = paper_world('b')\n"
+        "    run_trials_compiled(small, make_agents(small, 'asf'), 2, np.random.default_rng(0))\n"
+        "print(hwm())\n"
         "env = GridWorld(LAYOUTS[4])\n"
         "agents = make_agents(env, 'asf', storage='lazy')\n"
         "literal_detectors(agents)\n"
-        "run_trials(env, agents, 30, np.random.default_rng(0), max_steps=1000)\n"
-        "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')]\n"
-        "print(hwm[0].split()[1] if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
-    )
+        f"{run}(env, agents, 30, np.random.default_rng(0), max_steps=1000)\n"
+        "print(hwm())\n"
+    ) % compiled
     done = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
     )
-    kb = int(done.stdout.strip().splitlines()[-1])
-    return kb / 1024 if sys.platform != "darwin" else kb / 2**20
+    before, after = (int(x) for x in done.stdout.split()[-2:])
+    unit = 1024 if sys.platform != "darwin" else 2**20
+    return {"peak": after / unit, "before": before / unit}
 
 
 def _reproduce(engine: str, workers: int) -> float:
@@ -283,7 +329,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     res: dict[str, Any] = {"machine": machine(), "cpus": os.cpu_count(), "load": load_note()}
     print("p3 ...", file=sys.stderr)
-    res["p3_peak_rss_mb_4_agents_10x10"] = p3()
+    res["p3"] = {"python": p3(False), "compiled": p3(True)}
+    res["p3_peak_rss_mb_4_agents_10x10"] = {k: v["peak"] for k, v in res["p3"].items()}
     print("p1 ...", file=sys.stderr)
     res["p1"] = p1(reps, seeds)
     print("p1c ...", file=sys.stderr)
@@ -321,29 +368,31 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
     p2r = res["p2"]
-    rows.append(
-        (
-            "p2_step_cost_large_over_small[python]",
-            f"{p2r['python']:.2f}",
-            f"live traces per update {p2r['live_traces_small']:.1f} -> "
-            f"{p2r['live_traces_large']:.1f}",
+    for engine in ("python", "compiled"):
+        rows.append(
+            (
+                f"p2_step_cost_large_over_small[{engine}]",
+                f"{p2r[engine]:.2f}",
+                f"live traces per update {p2r['live_traces_small']:.1f} -> "
+                f"{p2r['live_traces_large']:.1f}; with one trace (lam=0) "
+                f"{p2r[engine + '_one_trace']:.2f}"
+                + (
+                    f" (large table lazy; the plain numba loop: {p2r['numba_loop']:.2f}, "
+                    f"{p2r['numba_loop_one_trace']:.2f})"
+                    if engine == "compiled"
+                    else ""
+                ),
+            )
         )
-    )
-    rows.append(
-        (
-            "p2_step_cost_large_over_small[compiled]",
-            "-",
-            f"not measurable: a run's table conversion {p2r['compiled_fixed_seconds_large']:.2f} s"
-            f" > its steps (Python: {p2r['python_seconds_large_3_trials']:.2f} s, 3 trials)",
+    for engine, mb in res["p3"].items():
+        rows.append(
+            (
+                f"p3_peak_rss_mb_4_agents_10x10[{engine}]",
+                f"{mb['peak']:.0f}",
+                f"one run, lazy, literal rule; {mb['before']:.0f} MB before it "
+                + ("(numba and its compiled code)" if engine == "compiled" else "(imports)"),
+            )
         )
-    )
-    rows.append(
-        (
-            "p3_peak_rss_mb_4_agents_10x10",
-            f"{res['p3_peak_rss_mb_4_agents_10x10']:.0f}",
-            "one run, lazy, literal rule",
-        )
-    )
     p4r = res["p4"]
     rows.append(("p4_paper_suite_seconds[python]", f"{p4r['python_seconds']:.1f}", ""))
     rows.append(

@@ -12,14 +12,16 @@ Compiled counterparts exist for:
   ``block_other_goals`` and ``free_states`` either way);
 * the learner: :class:`~asf.learners.QLambda` with dense or lazy storage (a lazy table's rows
   held in a growing pool of array rows with a hash from key to row, so memory follows the keys
-  touched, as on the Python path), any of ``alpha``, ``gamma``,
-  ``lam``, ``trace``, ``watkins``, ``trace_cutoff``, ``initial`` (not ``record_by_state`` or
+  touched, as on the Python path; not for a region focus), any of ``alpha``, ``gamma``, ``lam``,
+  ``trace``, ``watkins``, ``trace_cutoff``, ``initial``, ``record_by_state`` (not
   ``count_visits``);
 * the foci: :class:`~asf.strategies.SingleAgentFocus`, :class:`~asf.strategies.FullStateFocus`,
-  :class:`~asf.strategies.OneLeapFocus`;
-* the detectors: :class:`~asf.detectors.NeverDetector` and
+  :class:`~asf.strategies.OneLeapFocus`, and :class:`~asf.strategies.RegionFocus` (dense
+  storage, ``grow=True``, any neighbourhood, ``unlocalised`` either way);
+* the detectors: :class:`~asf.detectors.NeverDetector`,
   :class:`~asf.detectors.DeltaQDetector` (variants ``robust``, ``paper``, ``plateau`` and
-  ``gated``, ``record=False``);
+  ``gated``, ``record=False``) and :class:`~asf.detectors.PerStateDeltaQDetector` (localised or
+  not, with or without the drift condition, ``record=False``);
 * the exploration: :class:`~asf.exploration.EpsilonGreedy` (both schedules);
 * the agent itself: :class:`~asf.agent.Agent`.
 
@@ -51,6 +53,7 @@ from asf._validate import positive_int
 from asf.agent import Agent
 from asf.detectors.delta_q import DeltaQDetector
 from asf.detectors.never import NeverDetector
+from asf.detectors.per_state import PerStateDeltaQDetector
 from asf.envs.base import MultiAgentEnv
 from asf.envs.gridworld import GridWorld
 from asf.experiments.runner import RunResult
@@ -58,6 +61,7 @@ from asf.exploration import EpsilonGreedy
 from asf.learners.qlambda import QLambda
 from asf.qtable import DenseTable, LazyTable
 from asf.strategies.paper import FullStateFocus, OneLeapFocus, SingleAgentFocus
+from asf.strategies.region import RegionFocus
 
 __all__ = ["NUMBA_MISSING", "NotCompilable", "compiled_reason", "run_trials_compiled"]
 
@@ -66,10 +70,10 @@ log = logging.getLogger("asf.engine")
 #: What :func:`compiled_reason` says when numba cannot be imported.
 NUMBA_MISSING = "numba is not installed (pip install 'asf-marl[fast]')"
 
-_FOCI = (SingleAgentFocus, FullStateFocus, OneLeapFocus)
+_FOCI = (SingleAgentFocus, FullStateFocus, OneLeapFocus, RegionFocus)
 #: Decision rules of DeltaQDetector with a compiled counterpart (``asf.engine._runner.KINDS``).
 _VARIANTS = ("robust", "paper", "plateau", "gated")
-_DETECTORS = (NeverDetector, DeltaQDetector)
+_DETECTORS = (NeverDetector, DeltaQDetector, PerStateDeltaQDetector)
 
 
 class NotCompilable(ValueError):
@@ -105,8 +109,21 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
             return f"{who}'s focus {type(focus).__name__} has no compiled counterpart"
         if focus.agent != i or tuple(focus.sizes) != sizes:
             return f"{who}'s focus is not over its own component of this world's joint state"
+        if type(focus) is RegionFocus:
+            comps = set(focus.components)
+            if not focus.grow:
+                return f"{who}'s focus RegionFocus(grow=False) has no compiled counterpart"
+            if any(c and set(c) != comps for c in focus.map.seen):
+                return (
+                    f"{who}'s RegionFocus map sees other components than its own, which has no "
+                    "compiled counterpart"
+                )
         if type(det) not in _DETECTORS:
             return f"{who}'s detector {type(det).__name__} has no compiled counterpart"
+        if type(det) is PerStateDeltaQDetector and det.record:
+            return (
+                f"{who}'s detector PerStateDeltaQDetector(record=True) has no compiled counterpart"
+            )
         if type(det) is DeltaQDetector and det.record:
             return f"{who}'s detector DeltaQDetector(record=True) has no compiled counterpart"
         if type(det) is DeltaQDetector and det.variant not in _VARIANTS:
@@ -124,18 +141,27 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
                 f"{who}'s lazy table was refined before this run (its untouched rows read an "
                 "older table), which the compiled engine does not carry"
             )
-        if learner.record_by_state or learner.count_visits:
+        if learner.count_visits:
+            return f"{who}'s learner QLambda(count_visits=True) has no compiled counterpart"
+        if learner.record_by_state and learner.state_of_key != focus.local_state:
             return (
-                f"{who}'s learner QLambda(record_by_state or count_visits) has no compiled "
-                "counterpart"
+                f"{who}'s learner records by state with a state_of_key other than its focus's "
+                "local_state, which has no compiled counterpart"
             )
         if learner.n_actions != env.n_actions[i] or learner.table.n_keys != focus.n_keys:
             return f"{who}'s learner does not fit its focus and the world's actions"
-        if type(focus) is OneLeapFocus and not focus.exhausted and type(table) is DenseTable:
+        if type(focus) is RegionFocus and type(table) is LazyTable:
+            return (
+                f"{who}'s region focus on lazy storage (a table over each earlier one, at every "
+                "expansion) has no compiled counterpart"
+            )
+        growing = type(focus) in (OneLeapFocus, RegionFocus) and not focus.exhausted
+        if growing and type(table) is DenseTable:
             after = math.prod(sizes) * learner.n_actions
             if after > qtable.DENSE_LIMIT:
+                kind = "one-leap" if type(focus) is OneLeapFocus else "region"
                 return (
-                    f"{who}'s one-leap expansion would need a dense table of {after:,} entries, "
+                    f"{who}'s {kind} expansion could need a dense table of {after:,} entries, "
                     f"more than dense storage allows (asf.qtable.DENSE_LIMIT)"
                 )
         if type(ex) is not EpsilonGreedy:

@@ -32,7 +32,19 @@ import numpy.typing as npt
 
 from asf.agent import Agent, ExpansionEvent
 from asf.detectors.delta_q import DeltaQDetector
-from asf.engine.compiled import AG_COLS, AG_ROW0, AG_ROWS, AG_STAGE
+from asf.detectors.per_state import PerStateDeltaQDetector
+from asf.engine.compiled import (
+    AG_CAN_EXPAND,
+    AG_COLS,
+    AG_FOCUS,
+    AG_ROW0,
+    AG_ROWS,
+    AG_STAGE,
+    FOCUS_FIXED,
+    FOCUS_LEAP,
+    FOCUS_REGION,
+    KIND_PER_STATE,
+)
 from asf.envs.gridworld import GridWorld
 from asf.experiments.runner import RunResult, TrialRecord
 from asf.learners.qlambda import QLambda
@@ -40,6 +52,7 @@ from asf.qtable import DenseTable, LazyTable
 from asf.stats import Verdict
 from asf.strategies.component import FocusMap, MapRefinement
 from asf.strategies.paper import OneLeapFocus
+from asf.strategies.region import RegionFocus
 
 #: Internal: :func:`asf.engine.run_trials_compiled` is the entry point.
 __all__: list[str] = []
@@ -68,7 +81,7 @@ class _Uniforms:
         self.buf: npt.NDArray[np.float64] = np.empty(0)
         self.base = 0  # index in the whole stream of buf[0]
         self.blocks = 0  # blocks drawn so far
-        self.grow = 16
+        self.grow = 2  # blocks of the first refill, doubling up to 64 (a short run needs 1-2)
         self.marks: list[tuple[int, Any]] = []  # (blocks drawn before, generator state then)
 
     def refill(self, pos: int, need: int) -> None:
@@ -170,7 +183,13 @@ def run_compiled(
             nxt = focus.map.with_seen(None, focus.others())
         maps.append((focus.map, nxt))
     lazy = [type(ag.learner.table) is LazyTable for ag in agents]
-    cap_keys = [m1.n_keys if m1 is not None else m0.n_keys for m0, m1 in maps]
+    region = [type(ag.focus) is RegionFocus for ag in agents]
+    # a region focus grows up to the full joint state
+    full_keys = math.prod(sizes)
+    cap_keys = [
+        full_keys if z else (m1.n_keys if m1 is not None else m0.n_keys)
+        for (m0, m1), z in zip(maps, region, strict=True)
+    ]
     # dense tables: room for the table after its expansion; lazy ones: a pool of rows
     cap_dense = max([k for k, z in zip(cap_keys, lazy, strict=True) if not z] or [0])
     stored = [len(ag.learner.table.rows) if z else 0 for ag, z in zip(agents, lazy, strict=True)]
@@ -187,7 +206,7 @@ def run_compiled(
     nkeys_next = np.zeros(n, dtype=np.int64)
     q = np.zeros((n, cap_entries), dtype=np.float64)
     lp = np.zeros((n, 5), dtype=np.float64)
-    lflags = np.zeros((n, 3), dtype=np.int64)
+    lflags = np.zeros((n, 4), dtype=np.int64)
     ag_state = np.zeros((n, AG_COLS), dtype=np.int64)
     rowkey = np.zeros((n, pool), dtype=np.int64)
     row_of: list[dict[int, int] | None] = []
@@ -213,10 +232,16 @@ def run_compiled(
             row_of.append(None)
         initial = table.initial if lazy[i] else 0.0
         lp[i] = (learner.alpha, learner.gamma, learner.lam, learner.trace_cutoff, initial)
-        lflags[i] = (learner.trace == "accumulating", learner.watkins, lazy[i])
+        det: Any = ag.detector
+        by_state = learner.record_by_state and type(det) is PerStateDeltaQDetector
+        by_state = by_state and det.localise
+        lflags[i] = (learner.trace == "accumulating", learner.watkins, lazy[i], by_state)
         ag_state[i, 0] = ag.agent_steps
-        ag_state[i, 6] = m1 is not None
+        ag_state[i, AG_CAN_EXPAND] = m1 is not None or (region[i] and not ag.focus.exhausted)
         ag_state[i, 7] = m0.n_keys
+        ag_state[i, AG_FOCUS] = (
+            FOCUS_REGION if region[i] else FOCUS_LEAP if m1 is not None else FOCUS_FIXED
+        )
     hkey, hrow = _hash(rowkey, ag_state, lflags)
     t_cap = max(
         _trace_capacity(ag.learner, k * na, cap)  # type: ignore[arg-type]
@@ -227,6 +252,12 @@ def run_compiled(
     tr_act = np.zeros((n, t_cap), dtype=np.int64)
     tr_e = np.zeros((n, t_cap), dtype=np.float64)
     tr_pos = np.zeros((n, cap_entries), dtype=np.int64)
+    tr_st = np.zeros((n, t_cap), dtype=np.int64)
+    n_tracks = s_max + 1  # a per-state detector's tracks: one per own state, one unlocalised
+    bs_state = np.zeros((n, n_tracks), dtype=np.int64)
+    bs_cnt = np.zeros((n, n_tracks), dtype=np.int64)
+    bs_sum = np.zeros((n, n_tracks), dtype=np.float64)
+    rg = _region_arrays(agents, region, sizes)
 
     # detectors
     dets: list[DeltaQDetector | None] = [
@@ -242,6 +273,13 @@ def run_compiled(
     g_order = np.zeros((n, g_size), dtype=np.int64)
     dprm = np.zeros((n, 3), dtype=np.float64)
     dipr = np.zeros((n, 4), dtype=np.int64)
+    ps_dets: list[Any] = [
+        ag.detector if type(ag.detector) is PerStateDeltaQDetector else None for ag in agents
+    ]
+    for i, d in enumerate(ps_dets):
+        if d is not None:
+            dipr[i, 0] = KIND_PER_STATE
+    ps = _per_state_arrays(ps_dets, s_max, region, t_cap, sizes)
     dint = np.zeros((n, 12), dtype=np.int64)
     dflt = np.zeros((n, 3), dtype=np.float64)
     win = np.zeros((n, w_max), dtype=np.float64)
@@ -283,13 +321,15 @@ def run_compiled(
     out_reached = np.zeros((n_total, n), dtype=np.bool_)
     out_coll = np.zeros(n_total, dtype=np.int64)
     out_qent = np.zeros((n_total, n), dtype=np.int64)
-    ev_int = np.zeros((n, 10), dtype=np.int64)
-    ev_flt = np.zeros((n, 6), dtype=np.float64)
+    # expansions: one per agent, or one per own state (and one more) for a region focus
+    n_events = sum(sizes[i] + 1 if z else 1 for i, z in enumerate(region))
+    ev_int = np.zeros((n_events, 10), dtype=np.int64)
+    ev_flt = np.zeros((n_events, 6), dtype=np.float64)
     env_pos = np.array(env._starts, dtype=np.int64)
     env_fin = np.zeros(n, dtype=np.bool_)
     env_coll = np.zeros(1, dtype=np.int64)
     last_joint = np.zeros((n, n), dtype=np.int64)
-    ctl = np.array([1, 0, 0], dtype=np.int64)
+    ctl = np.array([1, 0, 0, 0], dtype=np.int64)
     work_i = np.zeros((4, n), dtype=np.int64)
     work_f = np.zeros((2, n), dtype=np.float64)
     work_b = np.zeros((4, n), dtype=np.bool_)
@@ -308,7 +348,7 @@ def run_compiled(
             dprm, dipr, dint, dflt, win, means, lows, logs, neumaier, eps,
             out_steps, out_ret, out_reached, out_coll, out_qent, ev_int, ev_flt,
             work_i, work_f, work_b, fire_i, fire_f, qtmp, g_last, g_pos, g_order,
-            hkey, hrow, rowkey,
+            hkey, hrow, rowkey, tr_st, bs_state, bs_cnt, bs_sum, rg, ps,
         )  # fmt: skip
         if status == 0:
             break
@@ -330,7 +370,60 @@ def run_compiled(
         env, agents, n_trials, greedy_cap, maps, dets, q, na, ag_state, last_joint,
         tr_eid, tr_key, tr_act, tr_e, dint, dflt, win, means, lows,
         out_steps, out_ret, out_reached, out_coll, out_qent, ev_int[: ctl[2]], ev_flt,
-        env_pos, env_fin, env_coll, g_last, g_order, lazy, rowkey,
+        env_pos, env_fin, env_coll, g_last, g_order, lazy, rowkey, ps_dets, ps,
+    )  # fmt: skip
+
+
+def _region_arrays(agents: Sequence[Agent], region: list[bool], sizes: Sequence[int]) -> Any:
+    """The region foci's arrays (``compiled``'s ``rg``): sizes, components added, the states
+    that see them, the neighbour table, a scratch mark, and what a verdict without states does."""
+    n, s_max = len(sizes), max(sizes)
+    nb_rows: list[list[list[int]]] = []
+    for ag, z in zip(agents, region, strict=True):
+        focus: Any = ag.focus
+        nb = focus.neighbours if z else None
+        own = range(sizes[len(nb_rows)])
+        nb_rows.append([] if nb is None else [sorted(int(t) for t in nb(s)) for s in own])
+    k_max = max([len(r) for rows in nb_rows for r in rows] or [1])
+    comp = np.zeros((n, n), dtype=np.int64)
+    seen = np.zeros((n, s_max), dtype=np.int64)
+    nb_arr = np.zeros((n, s_max, k_max), dtype=np.int64)
+    nbn = np.zeros((n, s_max), dtype=np.int64)
+    unloc = np.zeros(n, dtype=np.int64)
+    for i, (ag, z) in enumerate(zip(agents, region, strict=True)):
+        if not z:
+            continue
+        focus = ag.focus
+        comp[i, list(focus.components)] = 1
+        seen[i, : sizes[i]] = [bool(c) for c in focus.map.seen]
+        for s, row in enumerate(nb_rows[i]):
+            nbn[i, s] = len(row)
+            nb_arr[i, s, : len(row)] = row
+        unloc[i] = focus.unlocalised == "all"
+    mark = np.zeros((n, s_max), dtype=np.int64)
+    return (np.array(sizes, dtype=np.int64), comp, seen, nb_arr, nbn, mark, unloc)
+
+
+#: Names of the per-state arrays in ``ps`` (as :func:`asf.engine._perstate.ps_alloc` has them).
+PS_NAMES = ("prm", "ipr", "win", "sgn", "means", "tint", "tflt", "order", "meta")
+
+
+def _per_state_arrays(
+    dets: list[Any], s_max: int, region: list[bool], t_cap: int, sizes: Sequence[int]
+) -> Any:
+    """The per-state detectors' arrays (``compiled``'s ``ps``), their state loaded, and the
+    log of the states named by verdicts that expanded (at most one verdict per expansion, each
+    naming at most the states its update changed: no more than the live traces)."""
+    from asf.engine._perstate import ps_alloc
+
+    a = ps_alloc(dets, s_max)
+    assert set(PS_NAMES) <= set(a)
+    n_tracks = s_max + 1
+    per_event = min(n_tracks, t_cap)
+    cap = sum((sizes[i] + 1 if z else 1) * per_event for i, z in enumerate(region))
+    return (
+        *(a[k] for k in PS_NAMES), np.zeros(n_tracks, dtype=np.int64), np.zeros((n_tracks, 5)),
+        np.zeros(cap, dtype=np.int64), np.zeros((cap, 5)),
     )  # fmt: skip
 
 
@@ -405,16 +498,34 @@ def _write_back(
     g_order: npt.NDArray[np.int64],
     lazy: list[bool],
     rowkey: npt.NDArray[np.int64],
+    ps_dets: list[Any],
+    ps: Any,
 ) -> RunResult:
+    from asf.engine._perstate import ps_reason, ps_state
+
     tables0 = [ag.learner.table for ag in agents]
+    n_tracks = ps[9].shape[0]
+    ps_named = dict(zip(PS_NAMES, ps, strict=False))
     # expansions: the Python foci expand as they did in the kernel, and give their accounts
     for e, row in enumerate(ev_int.tolist()):
         i, trial, step, agent_step, before, after, held, n_trend, count, bad = row
         ag = agents[i]
         det = dets[i]
-        assert det is not None
-        reason = _reason(det, held, n_trend, bad, ev_flt[e].tolist())
-        refinement = ag.focus.expand(Verdict(None, count, reason))
+        states: frozenset[int] | None = None
+        if det is not None:
+            reason = _reason(det, held, n_trend, bad, ev_flt[e].tolist())
+        else:  # a per-state detector: held, n_trend = the verdict's entries in the log
+            fired = [
+                (None if s == n_tracks - 1 else s, *f)
+                for s, f in zip(
+                    ps[11][held : held + n_trend].tolist(),
+                    ps[12][held : held + n_trend].tolist(),
+                    strict=True,
+                )
+            ]
+            reason = ps_reason(ps_dets[i], fired)
+            states = frozenset(f[0] for f in fired) if bad else None
+        refinement = ag.focus.expand(Verdict(states, count, reason))
         assert refinement is not None and refinement.n_keys_after == after
         if lazy[i]:  # a new lazy table over the old one (filled below); a dense one is rebuilt
             ag.learner.refine(refinement)
@@ -448,6 +559,8 @@ def _write_back(
             eid = key * na + action if accumulating else key
             traces[eid] = [rows[key], action, float(tr_e[i, t]), key]
         learner._trial_step[0] = int(ag_state[i, 4])
+        if ps_dets[i] is not None:
+            ps_dets[i].load_state_dict(ps_state(ps_dets[i], i, n_tracks, ps_named))
         det = dets[i]
         if det is not None:
             d = dint[i].tolist()

@@ -67,6 +67,7 @@ def _jit(func: _F) -> _F:
 CTL_TRIAL = 0
 CTL_UPOS = 1
 CTL_EVENTS = 2
+CTL_LOG = 3  # entries of the per-state verdict log used
 
 # Per-agent integer state ``ag`` columns.
 AG_STEPS = 0  # learning steps since the start of the run (Agent.agent_steps)
@@ -80,12 +81,19 @@ AG_NKEYS = 7  # keys of the current table
 AG_TRACES = 8  # live traces
 AG_ROWS = 9  # lazy storage: rows of the pool in use (both stages)
 AG_ROW0 = 10  # lazy storage: first row of the current stage's table
-AG_COLS = 11
+AG_FOCUS = 11  # what an expansion does: FOCUS_FIXED, FOCUS_LEAP or FOCUS_REGION
+AG_BY_STATE = 12  # states listed in bs_state by the last update
+AG_COLS = 13
+
+FOCUS_FIXED = 0  # single, full: never expands
+FOCUS_LEAP = 1  # one-leap: to the precomputed map of stage 1
+FOCUS_REGION = 2  # region: the named states (and their neighbours) see the components
 
 # Learner flags ``lflags`` columns and parameters ``lp`` columns.
 LF_ACCUMULATING = 0
 LF_WATKINS = 1
 LF_LAZY = 2
+LF_BY_STATE = 3  # QLambda(record_by_state=True): changes summed per own local state
 LP_INITIAL = 4  # lazy storage: the value of a row that has no parent
 
 # Detector integer state ``dint`` columns (deques as rings: start and length).
@@ -304,14 +312,25 @@ def _update(
     tr_act: I64,
     tr_e: F64,
     tr_pos: I64,
-) -> tuple[float, int]:
-    """``QLambda.update``: returns ``(abs_change, n_changed)``.
+    own: int,
+    tr_st: I64,
+    bs_state: I64,
+    bs_cnt: I64,
+    bs_sum: F64,
+) -> tuple[float, int, float, int]:
+    """``QLambda.update``: returns ``(abs_change, n_changed, td_error, states)``.
 
     ``row`` and ``next_row`` are the rows of the two keys (:func:`_row`; the keys themselves for
     dense storage); entry ids and ``tr_key`` are in rows too. The traces are kept in insertion
     order (``tr_*`` rows, ``tr_pos`` maps an entry id to its position + 1), as the Python
     dictionary keeps them: an entry updated in place keeps its place, a dropped one that comes
     back goes to the end.
+
+    With ``record_by_state`` (``lflags[i, LF_BY_STATE]``) the changes are also summed per own
+    local state (``_apply_recording_states``): ``tr_st`` holds each trace's state (``own``, the
+    updated key's, when the trace is made), and on return ``bs_state[i, :states]`` lists the
+    states changed in the order the dictionary ``by_state`` has them, ``bs_cnt[i, s]`` and
+    ``bs_sum[i, s]`` their counts and sums.
     """
     alpha = lp[i, 0]
     gamma = lp[i, 1]
@@ -331,6 +350,7 @@ def _update(
         tr_key[i, n] = row
         tr_act[i, n] = action
         tr_e[i, n] = 1.0
+        tr_st[i, n] = own
         tr_pos[i, eid] = n + 1
         ag[i, AG_TRACES] = n + 1
     elif accumulating:
@@ -340,46 +360,56 @@ def _update(
         tr_e[i, p - 1] = 1.0
     ad = alpha * delta
     cut = terminal or (lflags[i, LF_WATKINS] != 0 and not next_greedy)
+    by_state = lflags[i, LF_BY_STATE] != 0
+    n_states = 0
+    if by_state:  # forget the last update's states
+        for k in range(ag[i, AG_BY_STATE]):
+            bs_cnt[i, bs_state[i, k]] = 0
+            bs_sum[i, bs_state[i, k]] = 0.0
     total = 0.0
     changed = 0
     n = ag[i, AG_TRACES]
+    decay = 0.0 if cut else gamma * lp[i, 2]
+    cutoff = lp[i, 3]
+    kept = 0
+    for t in range(n):
+        idx = tr_key[i, t] * na + tr_act[i, t]
+        old = q[i, idx]
+        e = tr_e[i, t]
+        new = old + ad * e
+        q[i, idx] = new
+        if new != old:
+            d = new - old if new > old else old - new
+            total += d
+            changed += 1
+            if by_state:
+                st = tr_st[i, t]
+                if bs_cnt[i, st] == 0:
+                    bs_state[i, n_states] = st
+                    n_states += 1
+                bs_sum[i, st] += d
+                bs_cnt[i, st] += 1
+        if cut:
+            continue
+        e *= decay
+        if e <= cutoff:
+            tr_pos[i, tr_eid[i, t]] = 0
+        else:
+            if kept != t:
+                tr_eid[i, kept] = tr_eid[i, t]
+                tr_key[i, kept] = tr_key[i, t]
+                tr_act[i, kept] = tr_act[i, t]
+                tr_st[i, kept] = tr_st[i, t]
+            tr_e[i, kept] = e
+            tr_pos[i, tr_eid[i, kept]] = kept + 1
+            kept += 1
     if cut:
-        for t in range(n):
-            idx = tr_key[i, t] * na + tr_act[i, t]
-            old = q[i, idx]
-            new = old + ad * tr_e[i, t]
-            q[i, idx] = new
-            if new != old:
-                total += new - old if new > old else old - new
-                changed += 1
         _clear_traces(ag, tr_eid, tr_pos, i)
     else:
-        decay = gamma * lp[i, 2]
-        cutoff = lp[i, 3]
-        kept = 0
-        for t in range(n):
-            idx = tr_key[i, t] * na + tr_act[i, t]
-            old = q[i, idx]
-            e = tr_e[i, t]
-            new = old + ad * e
-            q[i, idx] = new
-            if new != old:
-                total += new - old if new > old else old - new
-                changed += 1
-            e *= decay
-            if e <= cutoff:
-                tr_pos[i, tr_eid[i, t]] = 0
-            else:
-                if kept != t:
-                    tr_eid[i, kept] = tr_eid[i, t]
-                    tr_key[i, kept] = tr_key[i, t]
-                    tr_act[i, kept] = tr_act[i, t]
-                tr_e[i, kept] = e
-                tr_pos[i, tr_eid[i, kept]] = kept + 1
-                kept += 1
         ag[i, AG_TRACES] = kept
     ag[i, AG_TRIAL_STEP] += 1
-    return total, changed
+    ag[i, AG_BY_STATE] = n_states
+    return total, changed, float(delta), n_states
 
 
 @_jit
@@ -592,17 +622,10 @@ def _expand(
     lflags: I64,
     nkeys_next: I64,
     parents: I64,
-    tr_eid: I64,
-    tr_pos: I64,
-    dipr: I64,
-    dint: I64,
-    dflt: F64,
-    g_pos: I64,
-    g_order: I64,
 ) -> None:
-    """The one-leap expansion: every new key's row copied from its parent's (eq. 3.3); traces
-    dropped, the detector reset, the focus exhausted. A lazy table copies nothing here: its new
-    stage starts empty and copies a parent's row when a key is first touched (:func:`_row`)."""
+    """The one-leap expansion: every new key's row copied from its parent's (eq. 3.3), the
+    focus exhausted. A lazy table copies nothing here: its new stage starts empty and copies a
+    parent's row when a key is first touched (:func:`_row`)."""
     before = ag[i, AG_NKEYS]
     after = nkeys_next[i]
     if lflags[i, LF_LAZY] != 0:
@@ -617,9 +640,89 @@ def _expand(
     ag[i, AG_NKEYS] = after
     ag[i, AG_STAGE] = 1
     ag[i, AG_CAN_EXPAND] = 0
-    _clear_traces(ag, tr_eid, tr_pos, i)
-    if dipr[i, 0] != KIND_NEVER:
-        _det_reset(i, dipr, dint, dflt, g_pos, g_order)
+
+
+# Region focus arrays ``rg``: (sizes (N,), comp (N, N): 1 where a component is added, seen (N, S):
+# 1 where a local state sees them, nb (N, S, K) and nbn (N, S): the neighbour table, mark (N, S):
+# scratch, unloc (N,): 1 if a verdict without states expands every state).
+
+
+@_jit
+def _region_plan(
+    i: int, states: I64, n_states: int, localised: bool, off: I64, strides: I64, rg: Any
+) -> int:
+    """``RegionFocus.propose`` (``grow=True``): mark the states a verdict expands (named ones,
+    their neighbours, minus those already expanded), put the new map in stage 1 of ``off`` and
+    ``strides``; return its number of keys, or -1 if the verdict expands nothing."""
+    sizes, comp, seen, nb, nbn, mark, unloc = rg
+    n = sizes.shape[0]
+    n_own = sizes[i]
+    for s in range(n_own):
+        mark[i, s] = 0
+    if localised:
+        for k in range(n_states):
+            st = states[k]
+            mark[i, st] = 1
+            for t in range(nbn[i, st]):
+                mark[i, nb[i, st, t]] = 1
+    elif unloc[i] != 0:
+        for s in range(n_own):
+            mark[i, s] = 1
+    anything = False
+    for s in range(n_own):
+        if seen[i, s] != 0:
+            mark[i, s] = 0
+        elif mark[i, s] != 0:
+            anything = True
+    if not anything:
+        return -1
+    total = 0
+    for s in range(n_own):
+        off[i, 1, s] = total
+        stride = 1
+        sees = seen[i, s] != 0 or mark[i, s] != 0
+        for j in range(n - 1, -1, -1):
+            if sees and comp[i, j] != 0:
+                strides[i, 1, s, j] = stride
+                stride *= sizes[j]
+            else:
+                strides[i, 1, s, j] = 0
+        total += stride
+    return total
+
+
+@_jit
+def _region_commit(
+    q: F64, qtmp: F64, i: int, na: int, ag: I64, nkeys_next: I64, off: I64, strides: I64, rg: Any
+) -> None:
+    """The region expansion planned by :func:`_region_plan`: a newly expanded state's keys all
+    start from its old row (eq. 3.3), the other states' rows move to their new keys."""
+    sizes, seen, mark = rg[0], rg[2], rg[5]
+    n = sizes.shape[0]
+    n_own = sizes[i]
+    after = nkeys_next[i]
+    for k in range(ag[i, AG_NKEYS] * na):
+        qtmp[k] = q[i, k]
+    for s in range(n_own):
+        old = off[i, 0, s]
+        new = off[i, 1, s]
+        end = off[i, 1, s + 1] if s + 1 < n_own else after
+        for t in range(end - new):
+            src = (old + t if seen[i, s] != 0 else old) * na
+            for a in range(na):
+                q[i, (new + t) * na + a] = qtmp[src + a]
+    left = False
+    for s in range(n_own):
+        off[i, 0, s] = off[i, 1, s]
+        for j in range(n):
+            strides[i, 0, s, j] = strides[i, 1, s, j]
+        if mark[i, s] != 0:
+            seen[i, s] = 1
+        if seen[i, s] == 0:
+            left = True
+    ag[i, AG_NKEYS] = after
+    if not left:
+        ag[i, AG_CAN_EXPAND] = 0
 
 
 @_jit
@@ -650,6 +753,111 @@ def _record_event(
     for c in range(EV_FLT):
         ev_flt[e, c] = fire_f[c]
     ctl[CTL_EVENTS] = e + 1
+
+
+# Per-state detector arrays ``ps`` (:mod:`asf.engine._perstate`): (prm, ipr, win, sgn, means,
+# tint, tflt, order, meta, fire_s, fire_f, log_s, log_f); ``log_s``/``log_f`` keep the fired
+# states of every verdict that expanded, for the accounts written back (``ctl[CTL_LOG]`` used).
+KIND_PER_STATE = 5
+
+
+@_jit
+def _after_update(
+    i: int,
+    trial: int,
+    total: float,
+    changed: int,
+    delta: float,
+    n_states: int,
+    eid: int,
+    reward: float,
+    q: F64,
+    qtmp: F64,
+    na: int,
+    ag: I64,
+    lflags: I64,
+    nkeys_next: I64,
+    parents: I64,
+    off: I64,
+    strides: I64,
+    tr_eid: I64,
+    tr_pos: I64,
+    bs_state: I64,
+    bs_cnt: I64,
+    bs_sum: F64,
+    dprm: F64,
+    dipr: I64,
+    dint: I64,
+    dflt: F64,
+    win: F64,
+    means: F64,
+    lows: F64,
+    logs: F64,
+    neumaier: bool,
+    g_last: F64,
+    g_pos: I64,
+    g_order: I64,
+    fire_i: I64,
+    fire_f: F64,
+    ctl: I64,
+    ev_int: I64,
+    ev_flt: F64,
+    rg: Any,
+    ps: Any,
+) -> bool:
+    """The detector's look at one update and, on a verdict, ``Agent._expand``: the focus
+    expands (or declines), the event is recorded, traces are dropped and the detector reset.
+    Returns whether the focus expanded (the caller's key is then stale)."""
+    kind = dipr[i, 0]
+    localised = False
+    n_fired = 0
+    if kind == KIND_PER_STATE:
+        prm, ipr, pwin, psgn, pmeans, tint, tflt, order, meta, fire_s, fire_f_ps, _ls, _lf = ps
+        localised = lflags[i, LF_BY_STATE] != 0
+        n_fired = _perstate.ps_observe(
+            i, fire_s.shape[0], localised, delta, total, changed, bs_state, n_states, bs_sum,
+            bs_cnt, prm, ipr, pwin, psgn, pmeans, tint, tflt, order, meta, neumaier, fire_s,
+            fire_f_ps,
+        )  # fmt: skip
+        fired = n_fired > 0
+    else:
+        fired = _det_observe(
+            i, total, changed, eid, reward, dprm, dipr, dint, dflt, win, means, lows, logs,
+            neumaier, g_last, g_pos, g_order, fire_i, fire_f,
+        )  # fmt: skip
+    if not fired or ag[i, AG_CAN_EXPAND] == 0:
+        return False
+    focus = ag[i, AG_FOCUS]
+    if focus == FOCUS_REGION:
+        after = _region_plan(i, ps[9], n_fired, localised, off, strides, rg)
+        if after < 0:
+            return False  # declined: nothing changes, the detector is not reset
+        nkeys_next[i] = after
+    if kind == KIND_PER_STATE:
+        fire_s, fire_f_ps, log_s, log_f = ps[9], ps[10], ps[11], ps[12]
+        start = ctl[CTL_LOG]
+        if start + n_fired > log_s.shape[0]:
+            raise RuntimeError("asf.engine: verdict log capacity exceeded")
+        for k in range(n_fired):
+            log_s[start + k] = fire_s[k]
+            for c in range(5):
+                log_f[start + k, c] = fire_f_ps[k, c]
+        ctl[CTL_LOG] = start + n_fired
+        fire_i[0] = start
+        fire_i[1] = n_fired
+        fire_i[2] = ps[8][i, 1]
+        fire_i[3] = localised
+    _record_event(i, trial, ag, nkeys_next, ctl, ev_int, ev_flt, fire_i, fire_f)
+    if focus == FOCUS_REGION:
+        _region_commit(q, qtmp, i, na, ag, nkeys_next, off, strides, rg)
+    else:
+        _expand(q, qtmp, i, na, ag, lflags, nkeys_next, parents)
+    _clear_traces(ag, tr_eid, tr_pos, i)
+    if kind == KIND_PER_STATE:
+        _perstate.ps_reset(i, ps[9].shape[0], ps[7], ps[8], ps[5])
+    elif kind != KIND_NEVER:
+        _det_reset(i, dipr, dint, dflt, g_pos, g_order)
+    return True
 
 
 @_jit
@@ -765,6 +973,12 @@ def run_kernel(
     hkey: I64,
     hrow: I64,
     rowkey: I64,
+    tr_st: I64,
+    bs_state: I64,
+    bs_cnt: I64,
+    bs_sum: F64,
+    rg: Any,
+    ps: Any,
 ) -> int:
     """Run trials ``ctl[0] ..`` of ``runner._run``: learning trials ``1 .. n_trials``, then the
     greedy trial ``n_trials + 1`` if ``greedy_cap > 0``.
@@ -880,19 +1094,18 @@ def run_kernel(
                         q, i, na, ag[i, AG_KEY], last_joint[i], ag, lflags, lp, off, strides,
                         hkey, hrow, rowkey,
                     )  # fmt: skip
-                    total, changed = _update(
+                    total, changed, delta, n_states = _update(
                         q, i, na, k0, ag[i, AG_ACTION], r, k0, False, True,
                         lp, lflags, ag, tr_eid, tr_key, tr_act, tr_e, tr_pos,
+                        last_joint[i, i], tr_st, bs_state, bs_cnt, bs_sum,
                     )  # fmt: skip
-                    if _det_observe(
-                        i, total, changed, k0 * na + ag[i, AG_ACTION], r, dprm, dipr, dint, dflt,
-                        win, means, lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f,
-                    ) and ag[i, AG_CAN_EXPAND] != 0:  # fmt: skip
-                        _record_event(i, trial, ag, nkeys_next, ctl, ev_int, ev_flt, fire_i, fire_f)
-                        _expand(
-                            q, qtmp, i, na, ag, lflags, nkeys_next, parents, tr_eid, tr_pos, dipr,
-                            dint, dflt, g_pos, g_order,
-                        )  # fmt: skip
+                    _after_update(
+                        i, trial, total, changed, delta, n_states, k0 * na + ag[i, AG_ACTION], r,
+                        q, qtmp, na, ag, lflags, nkeys_next, parents, off, strides, tr_eid,
+                        tr_pos, bs_state, bs_cnt, bs_sum, dprm, dipr, dint, dflt, win, means,
+                        lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f, ctl,
+                        ev_int, ev_flt, rg, ps,
+                    )  # fmt: skip
                     actions[i] = 0
                     reached[i] = True
                     continue
@@ -903,19 +1116,18 @@ def run_kernel(
                     q, i, na, ag[i, AG_KEY], last_joint[i], ag, lflags, lp, off, strides,
                     hkey, hrow, rowkey,
                 )  # fmt: skip
-                total, changed = _update(
+                total, changed, delta, n_states = _update(
                     q, i, na, r0, ag[i, AG_ACTION], r, rn, greedy, False,
                     lp, lflags, ag, tr_eid, tr_key, tr_act, tr_e, tr_pos,
+                    last_joint[i, i], tr_st, bs_state, bs_cnt, bs_sum,
                 )  # fmt: skip
-                if _det_observe(
-                    i, total, changed, r0 * na + ag[i, AG_ACTION], r, dprm, dipr, dint,
-                    dflt, win, means, lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f,
-                ) and ag[i, AG_CAN_EXPAND] != 0:  # fmt: skip
-                    _record_event(i, trial, ag, nkeys_next, ctl, ev_int, ev_flt, fire_i, fire_f)
-                    _expand(
-                        q, qtmp, i, na, ag, lflags, nkeys_next, parents, tr_eid, tr_pos, dipr,
-                        dint, dflt, g_pos, g_order,
-                    )  # fmt: skip
+                if _after_update(
+                    i, trial, total, changed, delta, n_states, r0 * na + ag[i, AG_ACTION], r,
+                    q, qtmp, na, ag, lflags, nkeys_next, parents, off, strides, tr_eid,
+                    tr_pos, bs_state, bs_cnt, bs_sum, dprm, dipr, dint, dflt, win, means,
+                    lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f, ctl,
+                    ev_int, ev_flt, rg, ps,
+                ):  # fmt: skip
                     key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
                 ag[i, AG_KEY] = key
                 for j in range(n):
@@ -941,3 +1153,8 @@ def run_kernel(
                 out_qent[t, i] = ag[i, AG_NKEYS] * na
         ctl[CTL_TRIAL] = trial + 1
     return 0
+
+
+# The per-state detector's kernels use the helpers above (imported here, at the end, as they
+# import this module's names); numba resolves them when run_kernel is first compiled.
+from asf.engine import _perstate  # noqa: E402  (not its names: _perstate may be imported first)

@@ -35,7 +35,13 @@ CASES = [
     ("asf", {"detector": "paper"}),
     ("asf", {"detector": "plateau"}),
     *[("asf", {"detector": v}) for v in VARIANTS if v not in ("robust", "paper", "plateau")],
+    ("region", {}),
+    ("region", {"radius": 0, "region_w": 64, "region_sigma": 8}),
+    ("region", {"drift": None, "region_w": 32, "region_sigma": 4, "unlocalised": "decline"}),
+    ("asf-oscillation", {}),
 ]
+#: The built-in methods with no compiled counterpart: they take the Python path by themselves.
+PYTHON_ONLY = ("agentwise", "region-agentwise", "asf-contract", "cq")
 SEEDS = (0, 1, 2)
 
 FIELDS = (
@@ -117,10 +123,14 @@ def run_both(
     return (res_py, ag_py, env_py, rng_py), (res_c, ag_c, env_c, rng_c)
 
 
+#: Every case on both storages, but a region focus on dense storage only (on lazy storage it
+#: has no compiled counterpart: ``test_every_built_in_method`` runs it).
+STORED = [(m, p, st) for m, p in CASES for st in ("dense", "lazy") if (m, st) != ("region", "lazy")]
+
+
 @pytest.mark.parametrize("name", WORLDS)
-@pytest.mark.parametrize(("method", "params"), CASES, ids=lambda c: str(c))
+@pytest.mark.parametrize(("method", "params", "storage"), STORED, ids=lambda c: str(c))
 @pytest.mark.parametrize("seed", SEEDS)
-@pytest.mark.parametrize("storage", ["dense", "lazy"])
 def test_bit_identical(
     name: str, method: str, params: dict[str, Any], seed: int, storage: str
 ) -> None:
@@ -262,3 +272,21 @@ def test_lazy_continued_runs() -> None:
         assert_same_result(a, b)
         assert_same_agents(ag_py, ag_c)
     assert expanded
+
+
+@pytest.mark.parametrize("name", ["b", "c"])
+@pytest.mark.parametrize("storage", ["dense", "lazy"])
+def test_every_built_in_method(name: str, storage: str) -> None:
+    """Every built-in method through the runner's public path: ``engine="auto"`` gives the
+    records of ``engine="python"``, on the compiled engine wherever it has a counterpart."""
+    from asf.experiments import RunSpec, available_methods, run_many
+
+    methods = [m for m, (_, origin) in available_methods().items() if origin.endswith("built-in)")]
+    assert set(methods) == {c[0] for c in CASES} | set(PYTHON_ONLY)  # none left out
+    for method in methods:
+        if storage == "lazy" and method == "asf-contract":
+            continue  # contraction needs dense storage (refused on lazy, as on the Python path)
+        spec = {"world": name, "method": method, "n_runs": 2, "n_trials": 30, "storage": storage}
+        auto = run_many([RunSpec(**spec, engine="auto")], 1)
+        python = run_many([RunSpec(**spec, engine="python")], 1)
+        assert auto == python, method

@@ -53,11 +53,13 @@ def test_compiled_refuses_a_part_without_a_counterpart_in_one_line(
 
 
 def test_auto_says_why_at_debug_level(caplog: pytest.LogCaptureFixture) -> None:
-    spec = RunSpec(world="b", method="region", n_runs=1, n_trials=3)
+    spec = RunSpec(world="b", method="agentwise", n_runs=1, n_trials=3)
     with caplog.at_level(logging.DEBUG, logger="asf"):
         auto = run_one(spec, 0)
-    assert "RegionFocus has no compiled counterpart" in caplog.text
-    python = run_one(RunSpec(world="b", method="region", n_runs=1, n_trials=3, engine="python"), 0)
+    assert "AgentwiseFocus has no compiled counterpart" in caplog.text
+    python = run_one(
+        RunSpec(world="b", method="agentwise", n_runs=1, n_trials=3, engine="python"), 0
+    )
     assert auto == python
 
 
@@ -87,11 +89,13 @@ def test_a_sweep_on_either_engine_stores_the_same_and_refuses_like_run(
         got[engine] = [(e.config, e.results.runs) for e in read_sweep(out)]
     assert got["python"] == got["compiled"] and len(got["python"]) == 4
     bad = tmp_path / "bad.toml"
-    bad.write_text('runs = 1\ntrials = 2\n[env]\nworld = "b"\n[methods.region]\n', encoding="utf-8")
+    bad.write_text(
+        'runs = 1\ntrials = 2\n[env]\nworld = "b"\n[methods.agentwise]\n', encoding="utf-8"
+    )
     capsys.readouterr()
     argv = ["sweep", str(bad), "--out", str(tmp_path / "b"), "--engine", "compiled"]
     assert _main(argv) == 2
-    assert "RegionFocus has no compiled counterpart" in capsys.readouterr().err
+    assert "AgentwiseFocus has no compiled counterpart" in capsys.readouterr().err
 
 
 def test_auto_keeps_huge_tables_on_the_python_path(caplog: pytest.LogCaptureFixture) -> None:

@@ -38,10 +38,10 @@ def test_reason_names_a_subclass() -> None:
 
 
 @pytest.mark.usefixtures("numba_present")
-def test_reason_names_region_focus() -> None:
+def test_reason_names_an_agentwise_focus() -> None:
     env = world("b")
-    reason = compiled_reason(env, make_agents(env, "region"))
-    assert reason == "agent 0's focus RegionFocus has no compiled counterpart"
+    reason = compiled_reason(env, make_agents(env, "agentwise"))
+    assert reason == "agent 0's focus AgentwiseFocus has no compiled counterpart"
 
 
 @pytest.mark.usefixtures("numba_present")
@@ -50,10 +50,19 @@ def test_reason_other_parts() -> None:
     assert compiled_reason(env, make_agents(env, "asf", storage="lazy")) is None
     cq = GridWorld(world("b").layout, rules="cq")
     assert "rules" in str(compiled_reason(cq, make_agents(cq, "single")))
-    agentwise = compiled_reason(env, make_agents(env, "agentwise"))
-    assert agentwise == "agent 0's focus AgentwiseFocus has no compiled counterpart"
-    for method in ("single", "full", "asf"):
+    for method in ("single", "full", "asf", "region", "asf-oscillation"):
         assert compiled_reason(env, make_agents(env, method)) is None
+    lazy_region = compiled_reason(env, make_agents(env, "region", storage="lazy"))
+    assert str(lazy_region).startswith("agent 0's region focus on lazy storage")
+    fixed = compiled_reason(env, make_agents(env, "region", {"grow": False}))
+    assert fixed == "agent 0's focus RegionFocus(grow=False) has no compiled counterpart"
+    recording = make_agents(env, "region")
+    recording[1].detector.record = True  # type: ignore[attr-defined]
+    assert compiled_reason(env, recording) == (
+        "agent 1's detector PerStateDeltaQDetector(record=True) has no compiled counterpart"
+    )
+    cq = compiled_reason(env, make_agents(env, "cq"))
+    assert cq == "agent 0's detector SoloCQDetector has no compiled counterpart"
 
 
 @pytest.mark.usefixtures("numba_present")
@@ -80,15 +89,15 @@ def test_reason_names_a_leap_beyond_dense_storage() -> None:
     """The Python path would refuse the expansion's table; the compiled one does not try."""
     env = world("passages-4")
     reason = compiled_reason(env, make_agents(env, "asf"))
-    assert reason is not None and reason.startswith("agent 0's one-leap expansion would need")
+    assert reason is not None and reason.startswith("agent 0's one-leap expansion could need")
 
 
 @pytest.mark.usefixtures("numba_present")
 def test_reason_is_logged(caplog: pytest.LogCaptureFixture) -> None:
     env = world("b")
     with caplog.at_level("DEBUG", logger="asf.engine"):
-        compiled_reason(env, make_agents(env, "region"))
-    assert "RegionFocus has no compiled counterpart" in caplog.text
+        compiled_reason(env, make_agents(env, "agentwise"))
+    assert "AgentwiseFocus has no compiled counterpart" in caplog.text
 
 
 def test_reason_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
