@@ -391,23 +391,60 @@ class DeltaQDetector(ConvergenceDetector):
                     as_bool(fired, "fired"),
                 )
             )
+        span = round(self.trend_windows * self.sigma) + 1
+        rewards = {}
+        for i, row in enumerate(as_list(st.get("rewards", []), "rewards")):
+            key, action, reward = as_list(row, f"rewards[{i}]", 3)
+            rewards[_int(key, "key"), _int(action, "action")] = as_float(reward, "reward")
+        self._restore(
+            window,
+            means,
+            _int(st["count"], "count"),
+            _int(st["next_sample"], "next_sample"),
+            as_float(st["max_mean"], "max_mean"),
+            as_float(st["max_diff"], "max_diff"),
+            as_float(st["min_mean"], "min_mean"),
+            as_bool(st["armed"], "armed"),
+            _int(st["held"], "held"),
+            as_floats(st.get("trend", []), "trend", max_length=span),
+            rewards,
+            _int(st.get("inconsistent", 0), "inconsistent"),
+            samples,
+        )
+
+    def _restore(
+        self,
+        window: list[float],
+        means: list[float],
+        count: int,
+        next_sample: int,
+        max_mean: float,
+        max_diff: float,
+        min_mean: float,
+        armed: bool,
+        held: int,
+        trend: list[float],
+        rewards: dict[tuple[int, int], float],
+        inconsistent: int,
+        samples: list[DeltaQSample],
+    ) -> None:
+        """Set the whole state from values already checked (:meth:`load_state_dict` checks
+        them; the compiled engine hands back its own, skipping the checks, which cost more than
+        a short run's steps)."""
         self.reset()
         self._window.extend(window)
         self._means.extend(means)
-        self._count = _int(st["count"], "count")
-        self._next_sample = _int(st["next_sample"], "next_sample")
-        self._max_mean = as_float(st["max_mean"], "max_mean")
-        self._max_diff = as_float(st["max_diff"], "max_diff")
-        self._min_mean = as_float(st["min_mean"], "min_mean")
-        self._armed = as_bool(st["armed"], "armed")
-        self._held = _int(st["held"], "held")
-        trend = as_floats(st.get("trend", []), "trend", max_length=self._lows.maxlen)
+        self._count = count
+        self._next_sample = next_sample
+        self._max_mean = max_mean
+        self._max_diff = max_diff
+        self._min_mean = min_mean
+        self._armed = armed
+        self._held = held
         for x in trend:
             self._push_trend(x)
-        for i, row in enumerate(as_list(st.get("rewards", []), "rewards")):
-            key, action, reward = as_list(row, f"rewards[{i}]", 3)
-            self._rewards[_int(key, "key"), _int(action, "action")] = as_float(reward, "reward")
-        self._inconsistent = _int(st.get("inconsistent", 0), "inconsistent")
+        self._rewards = rewards
+        self._inconsistent = inconsistent
         self.samples = samples
 
     def observe(self, stats: UpdateStats) -> Verdict | None:

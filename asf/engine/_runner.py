@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from asf import qtable
 from asf.agent import Agent, ExpansionEvent
 from asf.detectors.delta_q import DeltaQDetector
 from asf.detectors.per_state import PerStateDeltaQDetector
@@ -176,12 +177,15 @@ def run_compiled(
 
     # foci: the map in use and, for a one-leap focus not yet expanded, the full map
     maps: list[tuple[FocusMap, FocusMap | None]] = []
+    leaps: list[npt.NDArray[np.int64] | None] = []
     for ag in agents:
         focus: Any = ag.focus
-        nxt = None
+        nxt = par = None
         if type(focus) is OneLeapFocus and not focus.exhausted:
-            nxt = focus.map.with_seen(None, focus.others())
+            dense = type(ag.learner.table) is not LazyTable
+            nxt, par = _leap(focus.map, focus.others(), dense)
         maps.append((focus.map, nxt))
+        leaps.append(par)
     lazy = [type(ag.learner.table) is LazyTable for ag in agents]
     region = [type(ag.focus) is RegionFocus for ag in agents]
     # a region focus grows up to the full joint state
@@ -214,8 +218,8 @@ def run_compiled(
         _fill_map(off[i, 0], strides[i, 0], m0)
         if m1 is not None:
             _fill_map(off[i, 1], strides[i, 1], m1)
-            if not lazy[i]:
-                par = MapRefinement(m0, m1).parents()
+            par = leaps[i]
+            if not lazy[i] and par is not None:
                 parents[i, : len(par)] = par
             nkeys_next[i] = m1.n_keys
         learner: Any = ag.learner
@@ -434,6 +438,28 @@ def _fill_rows(table: Any, keys: list[int], values: list[list[float]]) -> None:
     rows.update(zip(keys, values, strict=True))
 
 
+#: One-leap expansions planned before (the full map and its parents, by the map expanded): a
+#: sweep builds the same maps run after run, and planning one costs about 0.3 ms per agent.
+_LEAPS: dict[tuple[FocusMap, tuple[int, ...]], tuple[FocusMap, npt.NDArray[np.int64] | None]] = {}
+
+
+def _leap(
+    m0: FocusMap, others: tuple[int, ...], dense: bool
+) -> tuple[FocusMap, npt.NDArray[np.int64] | None]:
+    """The full map a one-leap focus on ``m0`` expands to and, for a dense table, each of its
+    keys' parent in ``m0`` (a lazy table needs none)."""
+    m1, par = _LEAPS.get((m0, others), (None, None))
+    if m1 is None:
+        m1 = m0.with_seen(None, others)
+    if dense and par is None:
+        par = MapRefinement(m0, m1).parents()
+        par.flags.writeable = False
+    if len(_LEAPS) >= 64:
+        _LEAPS.clear()
+    _LEAPS[m0, others] = (m1, par)
+    return m1, par if dense else None
+
+
 def _pool_size(rows: int) -> int:
     """Rows of a lazy table's pool: a power of two, at least 1024."""
     return 1 << max(10, (rows - 1).bit_length())
@@ -461,7 +487,9 @@ def _hash(
 
 
 def _ring(buf: npt.NDArray[np.float64], start: int, length: int, cap: int) -> list[float]:
-    return [float(buf[(start + k) % cap]) for k in range(length)]
+    """A ring's floats, oldest first."""
+    out: list[float] = buf[(start + np.arange(length)) % cap].tolist()
+    return out
 
 
 def _write_back(
@@ -564,31 +592,27 @@ def _write_back(
         det = dets[i]
         if det is not None:
             d = dint[i].tolist()
-            state: dict[str, Any] = {
-                "window": _ring(win[i], d[0], d[1], det.w),
-                "means": _ring(means[i], d[2], d[3], det.sigma + 1),
-                "count": d[6],
-                "next_sample": d[7],
-                "max_mean": float(dflt[i, 0]),
-                "max_diff": float(dflt[i, 1]),
-                "min_mean": float(dflt[i, 2]),
-                "armed": bool(d[8]),
-                "held": d[9],
-                "samples": [],
-            }
-            if det.variant in ("plateau", "gated"):
-                state["trend"] = _ring(lows[i], d[4], d[5], _span(det))
+            plateau = det.variant in ("plateau", "gated")
+            rewards = {}
             if det.variant == "gated":
-                state["rewards"] = [
-                    [
-                        eid // na if keys is None else keys[eid // na],
-                        eid % na,
-                        float(g_last[i, eid]),
-                    ]
-                    for eid in g_order[i, : d[10]].tolist()
-                ]
-                state["inconsistent"] = d[11]
-            det.load_state_dict(state)
+                for eid in g_order[i, : d[10]].tolist():
+                    key = eid // na if keys is None else keys[eid // na]
+                    rewards[key, eid % na] = float(g_last[i, eid])
+            det._restore(
+                _ring(win[i], d[0], d[1], det.w),
+                _ring(means[i], d[2], d[3], det.sigma + 1),
+                d[6],
+                d[7],
+                float(dflt[i, 0]),
+                float(dflt[i, 1]),
+                float(dflt[i, 2]),
+                bool(d[8]),
+                d[9],
+                _ring(lows[i], d[4], d[5], _span(det)) if plateau else [],
+                rewards,
+                d[11] if det.variant == "gated" else 0,
+                [],
+            )
         ag.exploration.start_trial(n_trials)
         ag.agent_steps = int(ag_state[i, 0])
         ag.trial = n_trials + 1 if ran_greedy else n_trials

@@ -63,6 +63,15 @@ def _jit(func: _F) -> _F:
     return cast(_F, _njit(**KERNEL_OPTIONS)(func))
 
 
+def _jit_inline(func: _F) -> _F:
+    """:func:`_jit`, and inlined in numba's IR where it is called: for a per-step function
+    with many array arguments, whose call LLVM does not inline (measured: a per-step call with
+    26 arrays halved the engine's speed)."""
+    if _njit is None:
+        return func
+    return cast(_F, _njit(inline="always", **KERNEL_OPTIONS)(func))
+
+
 # Control array ``ctl``: next trial to run, position in the uniforms, expansion events recorded.
 CTL_TRIAL = 0
 CTL_UPOS = 1
@@ -761,27 +770,16 @@ def _record_event(
 KIND_PER_STATE = 5
 
 
-@_jit
-def _after_update(
+@_jit_inline
+def _observe(
     i: int,
-    trial: int,
     total: float,
     changed: int,
     delta: float,
     n_states: int,
     eid: int,
     reward: float,
-    q: F64,
-    qtmp: F64,
-    na: int,
-    ag: I64,
     lflags: I64,
-    nkeys_next: I64,
-    parents: I64,
-    off: I64,
-    strides: I64,
-    tr_eid: I64,
-    tr_pos: I64,
     bs_state: I64,
     bs_cnt: I64,
     bs_sum: F64,
@@ -799,34 +797,61 @@ def _after_update(
     g_order: I64,
     fire_i: I64,
     fire_f: F64,
+    ps: Any,
+) -> int:
+    """The detector's look at one update: the number of states a verdict names (per-state
+    detector), 1 for a verdict of the others, 0 for none. Inlined where it is called: it runs
+    at every step, and a call with this many arrays costs more than its work."""
+    if dipr[i, 0] == KIND_PER_STATE:
+        prm, ipr, pwin, psgn, pmeans, tint, tflt, order, meta, fire_s, fire_f_ps, _ls, _lf = ps
+        return int(
+            _perstate.ps_observe(
+                i, fire_s.shape[0], lflags[i, LF_BY_STATE] != 0, delta, total, changed,
+                bs_state, n_states, bs_sum, bs_cnt, prm, ipr, pwin, psgn, pmeans, tint, tflt,
+                order, meta, neumaier, fire_s, fire_f_ps,
+            )
+        )  # fmt: skip
+    fired = _det_observe(
+        i, total, changed, eid, reward, dprm, dipr, dint, dflt, win, means, lows, logs,
+        neumaier, g_last, g_pos, g_order, fire_i, fire_f,
+    )  # fmt: skip
+    return 1 if fired else 0
+
+
+@_jit
+def _on_verdict(
+    i: int,
+    trial: int,
+    n_fired: int,
+    q: F64,
+    qtmp: F64,
+    na: int,
+    ag: I64,
+    lflags: I64,
+    nkeys_next: I64,
+    parents: I64,
+    off: I64,
+    strides: I64,
+    tr_eid: I64,
+    tr_pos: I64,
+    dipr: I64,
+    dint: I64,
+    dflt: F64,
+    g_pos: I64,
+    g_order: I64,
+    fire_i: I64,
+    fire_f: F64,
     ctl: I64,
     ev_int: I64,
     ev_flt: F64,
     rg: Any,
     ps: Any,
 ) -> bool:
-    """The detector's look at one update and, on a verdict, ``Agent._expand``: the focus
-    expands (or declines), the event is recorded, traces are dropped and the detector reset.
+    """``Agent._expand`` on a verdict (the focus not exhausted): the focus expands or
+    declines; on an expansion the event is recorded, traces are dropped and the detector reset.
     Returns whether the focus expanded (the caller's key is then stale)."""
     kind = dipr[i, 0]
-    localised = False
-    n_fired = 0
-    if kind == KIND_PER_STATE:
-        prm, ipr, pwin, psgn, pmeans, tint, tflt, order, meta, fire_s, fire_f_ps, _ls, _lf = ps
-        localised = lflags[i, LF_BY_STATE] != 0
-        n_fired = _perstate.ps_observe(
-            i, fire_s.shape[0], localised, delta, total, changed, bs_state, n_states, bs_sum,
-            bs_cnt, prm, ipr, pwin, psgn, pmeans, tint, tflt, order, meta, neumaier, fire_s,
-            fire_f_ps,
-        )  # fmt: skip
-        fired = n_fired > 0
-    else:
-        fired = _det_observe(
-            i, total, changed, eid, reward, dprm, dipr, dint, dflt, win, means, lows, logs,
-            neumaier, g_last, g_pos, g_order, fire_i, fire_f,
-        )  # fmt: skip
-    if not fired or ag[i, AG_CAN_EXPAND] == 0:
-        return False
+    localised = kind == KIND_PER_STATE and lflags[i, LF_BY_STATE] != 0
     focus = ag[i, AG_FOCUS]
     if focus == FOCUS_REGION:
         after = _region_plan(i, ps[9], n_fired, localised, off, strides, rg)
@@ -1027,9 +1052,11 @@ def run_kernel(
             ag[i, AG_KEY] = key
             for j in range(n):
                 last_joint[i, j] = env_pos[j]
-            base = na * _row(
-                q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
-            )
+            base = na * key
+            if lflags[i, LF_LAZY] != 0:
+                base = na * _row(
+                    q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
+                )
             if learn:
                 a, _g = _select(q, i, base, na, eps[i, trial], u, ctl)
             else:
@@ -1079,9 +1106,12 @@ def run_kernel(
                         reached[i] = True
                         continue
                     key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
-                    base = na * _row(
-                        q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
-                    )
+                    base = na * key
+                    if lflags[i, LF_LAZY] != 0:
+                        base = na * _row(
+                            q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow,
+                            rowkey,
+                        )  # fmt: skip
                     a = _greedy(q, i, base, na, _row_max(q, i, base, na), u, ctl)
                     ag[i, AG_ACTION] = a
                     actions[i] = a
@@ -1090,43 +1120,63 @@ def run_kernel(
                     continue
                 ag[i, AG_STEPS] += 1
                 if here:
-                    k0 = _row(
-                        q, i, na, ag[i, AG_KEY], last_joint[i], ag, lflags, lp, off, strides,
-                        hkey, hrow, rowkey,
-                    )  # fmt: skip
+                    k0 = ag[i, AG_KEY]
+                    if lflags[i, LF_LAZY] != 0:
+                        k0 = _row(
+                            q, i, na, k0, last_joint[i], ag, lflags, lp, off, strides, hkey,
+                            hrow, rowkey,
+                        )  # fmt: skip
                     total, changed, delta, n_states = _update(
                         q, i, na, k0, ag[i, AG_ACTION], r, k0, False, True,
                         lp, lflags, ag, tr_eid, tr_key, tr_act, tr_e, tr_pos,
                         last_joint[i, i], tr_st, bs_state, bs_cnt, bs_sum,
                     )  # fmt: skip
-                    _after_update(
-                        i, trial, total, changed, delta, n_states, k0 * na + ag[i, AG_ACTION], r,
-                        q, qtmp, na, ag, lflags, nkeys_next, parents, off, strides, tr_eid,
-                        tr_pos, bs_state, bs_cnt, bs_sum, dprm, dipr, dint, dflt, win, means,
-                        lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f, ctl,
-                        ev_int, ev_flt, rg, ps,
+                    n_fired = _observe(
+                        i, total, changed, delta, n_states, k0 * na + ag[i, AG_ACTION], r, lflags,
+                        bs_state, bs_cnt, bs_sum, dprm, dipr, dint, dflt, win, means, lows, logs,
+                        neumaier, g_last, g_pos, g_order, fire_i, fire_f, ps,
                     )  # fmt: skip
+                    if n_fired > 0 and ag[i, AG_CAN_EXPAND] != 0:
+                        _on_verdict(
+                            i, trial, n_fired, q, qtmp, na, ag, lflags, nkeys_next, parents, off,
+                            strides, tr_eid, tr_pos, dipr, dint, dflt, g_pos, g_order, fire_i,
+                            fire_f, ctl, ev_int, ev_flt, rg, ps,
+                        )  # fmt: skip
                     actions[i] = 0
                     reached[i] = True
                     continue
                 key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
-                rn = _row(q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey)
+                lazy = lflags[i, LF_LAZY] != 0
+                rn = key
+                if lazy:
+                    rn = _row(
+                        q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
+                    )
                 a, greedy = _select(q, i, rn * na, na, eps[i, trial], u, ctl)
-                r0 = _row(
-                    q, i, na, ag[i, AG_KEY], last_joint[i], ag, lflags, lp, off, strides,
-                    hkey, hrow, rowkey,
-                )  # fmt: skip
+                r0 = ag[i, AG_KEY]
+                if lazy:
+                    r0 = _row(
+                        q, i, na, r0, last_joint[i], ag, lflags, lp, off, strides, hkey, hrow,
+                        rowkey,
+                    )  # fmt: skip
                 total, changed, delta, n_states = _update(
                     q, i, na, r0, ag[i, AG_ACTION], r, rn, greedy, False,
                     lp, lflags, ag, tr_eid, tr_key, tr_act, tr_e, tr_pos,
                     last_joint[i, i], tr_st, bs_state, bs_cnt, bs_sum,
                 )  # fmt: skip
-                if _after_update(
-                    i, trial, total, changed, delta, n_states, r0 * na + ag[i, AG_ACTION], r,
-                    q, qtmp, na, ag, lflags, nkeys_next, parents, off, strides, tr_eid,
-                    tr_pos, bs_state, bs_cnt, bs_sum, dprm, dipr, dint, dflt, win, means,
-                    lows, logs, neumaier, g_last, g_pos, g_order, fire_i, fire_f, ctl,
-                    ev_int, ev_flt, rg, ps,
+                n_fired = _observe(
+                    i, total, changed, delta, n_states, r0 * na + ag[i, AG_ACTION], r, lflags,
+                    bs_state, bs_cnt, bs_sum, dprm, dipr, dint, dflt, win, means, lows, logs,
+                    neumaier, g_last, g_pos, g_order, fire_i, fire_f, ps,
+                )  # fmt: skip
+                if (
+                    n_fired > 0
+                    and ag[i, AG_CAN_EXPAND] != 0
+                    and _on_verdict(
+                        i, trial, n_fired, q, qtmp, na, ag, lflags, nkeys_next, parents, off,
+                        strides, tr_eid, tr_pos, dipr, dint, dflt, g_pos, g_order, fire_i,
+                        fire_f, ctl, ev_int, ev_flt, rg, ps,
+                    )
                 ):  # fmt: skip
                     key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)
                 ag[i, AG_KEY] = key
