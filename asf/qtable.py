@@ -19,8 +19,10 @@ from each new key to the old key it refines. Tables never need to know how keys 
 from __future__ import annotations
 
 import abc
+import contextlib
+import gc
 import itertools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -148,6 +150,26 @@ class QTable(abc.ABC):
         return self.rows[key]  # type: ignore[no-any-return]
 
 
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector while a whole table's rows are built.
+
+    Every new row list counts towards the collector's allocation threshold, and the collections
+    it triggers walk the young lists again and again (and, now and then, every table alive).
+    Rows (lists of floats) never form reference cycles, so pausing misses no garbage; one
+    collection over the new rows follows when the collector runs again. Measured in distant-3
+    runs of method asf-contract (91,125 keys): a refinement took 31-50 ms with the collector
+    running and 14-19 ms paused. The previous state is restored, also on an exception.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _check_sizes(n_keys: int, n_actions: int) -> None:
     for name, value in (("n_keys", n_keys), ("n_actions", n_actions)):
         # ValueError for a wrong type too: the documented contract of the table constructors.
@@ -209,7 +231,8 @@ class DenseTable(QTable):
         # list(map(list, repeat(row, n))) copies one template row n times at C speed: 1.5x
         # faster than a comprehension for a 10^6-key table, the same rows.
         template = [float(initial)] * self.n_actions
-        self.rows: list[Row] = list(map(list, itertools.repeat(template, self.n_keys)))
+        with _gc_paused():
+            self.rows: list[Row] = list(map(list, itertools.repeat(template, self.n_keys)))
 
     @classmethod
     def from_array(cls, values: npt.ArrayLike) -> DenseTable:
@@ -245,7 +268,10 @@ class DenseTable(QTable):
         table = DenseTable.__new__(DenseTable)
         table.n_keys = refinement.n_keys_after
         table.n_actions = self.n_actions
-        table.rows = [rows[p][:] for p in refinement.parents().tolist()]
+        parents = refinement.parents().tolist()
+        # map(list.copy, ...) instead of a comprehension of rows[p][:]: 20% faster at 91,125 keys
+        with _gc_paused():
+            table.rows = list(map(list.copy, map(rows.__getitem__, parents)))
         return table
 
     def coarsen(
@@ -282,38 +308,81 @@ class DenseTable(QTable):
             )
         n_coarse = refinement.n_keys_before
         parents = refinement.parents()
-        q = self.to_numpy()
-        per_key = np.zeros(self.n_keys)
-        if visits:
-            keys = np.fromiter(visits.keys(), np.int64, len(visits))
-            per_key[keys] = [float(sum(v)) for v in visits.values()]
-        # One weight per key, the same for every action: a convex combination of whole rows,
-        # which is what keeps a shared greedy action greedy.
-        w = np.repeat(per_key[:, None], self.n_actions, axis=1)
-        shape = (n_coarse, self.n_actions)
-
-        def group_sum(values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-            out = np.zeros(shape)
-            np.add.at(out, parents, values)
-            return out
-
-        wsum = group_sum(w)
-        counts = np.bincount(parents, minlength=n_coarse).astype(np.float64)[:, None]
+        counts = np.bincount(parents, minlength=n_coarse)
         if np.any(counts == 0):
             raise ValueError("every coarse key must have at least one child")
-        weighted = group_sum(w * q) / np.where(wsum > 0, wsum, 1.0)
-        plain = group_sum(q) / counts
-        merged = np.where(wsum > 0, weighted, plain)
-        lo = np.full(shape, np.inf)
-        hi = np.full(shape, -np.inf)
-        np.minimum.at(lo, parents, q)
-        np.maximum.at(hi, parents, q)
-        merged = np.clip(merged, lo, hi)
-        merged = np.where(lo == hi, lo, merged)  # children agree: exact
-        n_visited = group_sum((w > 0).astype(np.float64))
-        only = group_sum(np.where(w > 0, q, 0.0))  # the one visited child's value, exactly
-        merged = np.where(n_visited == 1, only, merged)
-        return DenseTable.from_array(merged)
+        rows = self.rows
+        # Only the groups of several children need the numpy merge below; every other coarse key
+        # takes its one child's row. A contraction merges the keys of a few local states and
+        # only renumbers the rest, so this skips the round trip of the whole table through numpy
+        # (to_numpy, ten grouped ufunc passes, tolist). Contracting 3 of 45 local states of a
+        # distant-3 table (91,125 keys, three other tables alive): 260 ms that way, 37 ms now,
+        # the collector's pass over the new rows included. Values are those of the whole-table
+        # computation bit for bit (tests/strategies/test_contraction.py).
+        child = np.empty(n_coarse, dtype=np.int64)
+        child[parents] = np.arange(self.n_keys, dtype=np.int64)  # the child, for single groups
+        # list.copy shares the float objects (the values are exact); each row a list of its own
+        with _gc_paused():
+            table_rows: list[Row] = list(map(list.copy, map(rows.__getitem__, child.tolist())))
+        single = counts[parents] == 1
+        if visits:
+            for k, v in visits.items():
+                if 0 <= k < self.n_keys and single[k] and sum(v) > 0:
+                    # the whole-table rule adds a visited only child to 0.0 (turns -0.0 into 0.0)
+                    table_rows[int(parents[k])] = [x + 0.0 for x in rows[k]]
+        members = np.flatnonzero(~single)
+        if len(members):
+            groups, sub_parents = np.unique(parents[members], return_inverse=True)
+            per_key = np.zeros(self.n_keys)
+            if visits:
+                keys = np.fromiter(visits.keys(), np.int64, len(visits))
+                per_key[keys] = [float(sum(v)) for v in visits.values()]
+            q = np.array([rows[k] for k in members.tolist()], dtype=np.float64).reshape(
+                len(members), self.n_actions
+            )
+            merged = _merge_groups(q, per_key[members], sub_parents.ravel(), len(groups))
+            for c, row in zip(groups.tolist(), merged.tolist(), strict=True):
+                table_rows[c] = row
+        table = DenseTable.__new__(DenseTable)
+        table.n_keys = n_coarse
+        table.n_actions = self.n_actions
+        table.rows = table_rows
+        return table
+
+
+def _merge_groups(
+    q: npt.NDArray[np.float64],
+    per_key: npt.NDArray[np.float64],
+    parents: npt.NDArray[np.intp],
+    n_groups: int,
+) -> npt.NDArray[np.float64]:
+    """The merged rows of :meth:`DenseTable.coarsen`: ``q[i]`` (weight ``per_key[i]``) goes into
+    group ``parents[i]``; rows in ascending key order, every group non-empty."""
+    n_actions = q.shape[1]
+    # One weight per key, the same for every action: a convex combination of whole rows,
+    # which is what keeps a shared greedy action greedy.
+    w = np.repeat(per_key[:, None], n_actions, axis=1)
+    shape = (n_groups, n_actions)
+
+    def group_sum(values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        out = np.zeros(shape)
+        np.add.at(out, parents, values)
+        return out
+
+    wsum = group_sum(w)
+    counts = np.bincount(parents, minlength=n_groups).astype(np.float64)[:, None]
+    weighted = group_sum(w * q) / np.where(wsum > 0, wsum, 1.0)
+    plain = group_sum(q) / counts
+    merged = np.where(wsum > 0, weighted, plain)
+    lo = np.full(shape, np.inf)
+    hi = np.full(shape, -np.inf)
+    np.minimum.at(lo, parents, q)
+    np.maximum.at(hi, parents, q)
+    merged = np.clip(merged, lo, hi)
+    merged = np.where(lo == hi, lo, merged)  # children agree: exact
+    n_visited = group_sum((w > 0).astype(np.float64))
+    only = group_sum(np.where(w > 0, q, 0.0))  # the one visited child's value, exactly
+    return np.asarray(np.where(n_visited == 1, only, merged), dtype=np.float64)
 
 
 class _LazyRows(dict[int, Row]):

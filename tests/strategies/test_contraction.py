@@ -97,6 +97,70 @@ def test_merged_values_follow_the_documented_rule(case) -> None:  # type: ignore
             assert merged[c, a] >= merged[c].max() - tol
 
 
+def _coarsen_whole_table(q: np.ndarray, r: MapRefinement, visits: dict) -> np.ndarray:  # type: ignore[type-arg]
+    """DenseTable.coarsen as it was written before it merged only the groups of several
+    children: the rule applied to the whole table through numpy (the reference)."""
+    n_coarse, n_actions = r.n_keys_before, q.shape[1]
+    parents = r.parents()
+    per_key = np.zeros(len(q))
+    if visits:
+        keys = np.fromiter(visits.keys(), np.int64, len(visits))
+        per_key[keys] = [float(sum(v)) for v in visits.values()]
+    w = np.repeat(per_key[:, None], n_actions, axis=1)
+    shape = (n_coarse, n_actions)
+
+    def group_sum(values):  # type: ignore[no-untyped-def]
+        out = np.zeros(shape)
+        np.add.at(out, parents, values)
+        return out
+
+    wsum = group_sum(w)
+    counts = np.bincount(parents, minlength=n_coarse).astype(np.float64)[:, None]
+    weighted = group_sum(w * q) / np.where(wsum > 0, wsum, 1.0)
+    plain = group_sum(q) / counts
+    merged = np.where(wsum > 0, weighted, plain)
+    lo = np.full(shape, np.inf)
+    hi = np.full(shape, -np.inf)
+    np.minimum.at(lo, parents, q)
+    np.maximum.at(hi, parents, q)
+    merged = np.clip(merged, lo, hi)
+    merged = np.where(lo == hi, lo, merged)
+    n_visited = group_sum((w > 0).astype(np.float64))
+    only = group_sum(np.where(w > 0, q, 0.0))
+    return np.asarray(DenseTable.from_array(np.where(n_visited == 1, only, merged)).to_numpy())
+
+
+@given(coarsening_cases())
+def test_coarsening_gives_the_whole_table_computation_bit_for_bit(case) -> None:  # type: ignore[no-untyped-def]
+    coarse, fine, q, visits = case
+    r = MapRefinement(coarse, fine)
+    table = DenseTable.from_array(q)
+    before = hyp.bits(table.to_numpy().ravel())
+    merged = table.coarsen(r, visits)
+    expected = _coarsen_whole_table(q, r, visits)
+    assert merged.n_keys == coarse.n_keys and merged.n_actions == 3
+    assert len({id(row) for row in merged.rows}) == merged.n_keys  # a list of its own per key
+    assert not {id(row) for row in merged.rows} & {id(row) for row in table.rows}
+    got = merged.to_numpy()
+    # NaN payloads aside, every value has the reference's bit pattern (-0.0 and 0.0 differ)
+    nan = np.isnan(expected)
+    assert np.array_equal(np.isnan(got), nan)
+    assert hyp.bits(got[~nan]) == hyp.bits(expected[~nan])
+    assert hyp.bits(table.to_numpy().ravel()) == before  # the coarsened table is left alone
+
+
+def test_coarsening_keeps_the_reference_signs_of_zero() -> None:
+    # state 1 splits in two keys; states 0 and 2 only renumber. A visited only child's -0.0
+    # becomes 0.0 in the whole-table rule (0.0 + x), an unvisited one's stays -0.0.
+    coarse = FocusMap(0, (3, 2))
+    fine = coarse.with_seen([1], (1,))
+    r = MapRefinement(coarse, fine)
+    q = np.array([[-0.0, 1.0], [-0.0, -0.0], [-0.0, 2.0], [-0.0, -1.0]])
+    for visits in ({0: [1, 0], 1: [0, 2]}, {3: [0, 1], 2: [1, 1]}, {}):
+        got = DenseTable.from_array(q).coarsen(r, visits).to_numpy()
+        assert hyp.bits(got.ravel()) == hyp.bits(_coarsen_whole_table(q, r, visits).ravel())
+
+
 def test_qlambda_coarsen_adds_visit_counts_and_refine_keeps_renumbered_ones() -> None:
     coarse = FocusMap(0, (3, 2))
     fine = coarse.with_seen([1], (1,))
