@@ -87,6 +87,7 @@ __all__ = [
     "all_joint_states",
     "at",
     "bits",
+    "cell_layout",
     "component_sizes",
     "delta_q_values",
     "detector_params",
@@ -432,6 +433,31 @@ class LayoutSpec:
         rows = list(self.grid)
         rows[row] = rows[row][:col] + ch + rows[row][col + 1 :]
         return tuple(rows)
+
+
+def cell_layout(
+    rows: Sequence[str],
+    starts: Sequence[tuple[int, int]],
+    goals: Sequence[tuple[int, int]],
+    walls: Sequence[tuple[tuple[int, int], tuple[int, int]]] = (),
+) -> Layout:
+    """A :class:`~asf.envs.Layout` from a grid of ``.``/``#`` rows and ``(row, col)`` cells:
+    what the ASCII form cannot say (shared goals, starts on goals, thin walls between cells)."""
+    w = len(rows[0])
+
+    def cell(rc: tuple[int, int]) -> int:
+        return rc[0] * w + rc[1]
+
+    return Layout(
+        height=len(rows),
+        width=w,
+        obstacles=frozenset(
+            r * w + c for r, row in enumerate(rows) for c, ch in enumerate(row) if ch == "#"
+        ),
+        starts=tuple(cell(s) for s in starts),
+        goals=tuple(cell(g) for g in goals),
+        walls=frozenset(tuple(sorted((cell(a), cell(b)))) for a, b in walls),
+    )
 
 
 def at(row: int, col: int) -> str:

@@ -8,8 +8,10 @@ and leaves the agents, the environment and the generator in the same state.
 
 Compiled counterparts exist for:
 
-* the environment: :class:`~asf.envs.GridWorld` with its default rules (any rewards, any layout,
-  ``block_other_goals`` and ``free_states`` either way);
+* the environment: :class:`~asf.envs.GridWorld` under any rules (every option of
+  :func:`~asf.envs.parse_rules`: ``stay``, ``swaps``, ``collision``, the five rewards,
+  ``shared_goal``, ``block_other_goals``, ``free_states``; goal cells shared in the layout, thin
+  walls);
 * the learner: :class:`~asf.learners.QLambda` with dense or lazy storage (a lazy table's rows
   held in a growing pool of array rows with a hash from key to row, so memory follows the keys
   touched, as on the Python path; not for a region focus), any of ``alpha``, ``gamma``, ``lam``,
@@ -92,11 +94,6 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
         return NUMBA_MISSING
     if type(env) is not GridWorld:
         return f"the environment {type(env).__name__} has no compiled counterpart"
-    if "step" in vars(env):
-        return (
-            "the grid world's rules have no compiled counterpart (only the default rules: "
-            "stay, no swaps, collision='revert', no shared goal, bump reward = step reward)"
-        )
     sizes = tuple(env.state_sizes)
     for i, ag in enumerate(agents):
         who = f"agent {i}"

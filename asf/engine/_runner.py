@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from asf import qtable
 from asf.agent import Agent, ExpansionEvent
 from asf.detectors.delta_q import DeltaQDetector
 from asf.detectors.per_state import PerStateDeltaQDetector
+from asf.engine._world import rule_arrays
 from asf.engine.compiled import (
     AG_CAN_EXPAND,
     AG_COLS,
@@ -170,10 +170,11 @@ def run_compiled(
     na = int(agents[0].learner.n_actions)
     sizes = env.state_sizes
     s_max = max(sizes)
-    moves = np.array(env._moves, dtype=np.int64)
     starts = np.array(env._starts, dtype=np.int64)
-    goals = np.array(env._goals, dtype=np.int64)
     rew = np.array([env.step_reward, env.collision_reward, env.goal_reward], dtype=np.float64)
+    # rules other than the default ones take the general step (as the grid world does)
+    rules = "step" in vars(env)
+    moves, goals, shared_cells, rule_rew, rule_flags = rule_arrays(env)
 
     # foci: the map in use and, for a one-leap focus not yet expanded, the full map
     maps: list[tuple[FocusMap, FocusMap | None]] = []
@@ -336,7 +337,7 @@ def run_compiled(
     ctl = np.array([1, 0, 0, 0], dtype=np.int64)
     work_i = np.zeros((4, n), dtype=np.int64)
     work_f = np.zeros((2, n), dtype=np.float64)
-    work_b = np.zeros((4, n), dtype=np.bool_)
+    work_b = np.zeros((6, n), dtype=np.bool_)
     fire_i = np.zeros(4, dtype=np.int64)
     fire_f = np.zeros(6, dtype=np.float64)
     qtmp = np.zeros(cap_entries, dtype=np.float64)
@@ -353,6 +354,7 @@ def run_compiled(
             out_steps, out_ret, out_reached, out_coll, out_qent, ev_int, ev_flt,
             work_i, work_f, work_b, fire_i, fire_f, qtmp, g_last, g_pos, g_order,
             hkey, hrow, rowkey, tr_st, bs_state, bs_cnt, bs_sum, rg, ps,
+            rules, shared_cells, rule_rew, rule_flags,
         )  # fmt: skip
         if status == 0:
             break

@@ -1004,6 +1004,10 @@ def run_kernel(
     bs_sum: F64,
     rg: Any,
     ps: Any,
+    rules: bool,
+    shared_cells: B1,
+    rule_rew: F64,
+    rule_flags: I64,
 ) -> int:
     """Run trials ``ctl[0] ..`` of ``runner._run``: learning trials ``1 .. n_trials``, then the
     greedy trial ``n_trials + 1`` if ``greedy_cap > 0``.
@@ -1024,6 +1028,8 @@ def run_kernel(
     hit = work_b[1]
     reached = work_b[2]
     bad = work_b[3]
+    bumped = work_b[4]
+    waiting = work_b[5]
     step_r = rew[0]
     coll_r = rew[1]
     goal_r = rew[2]
@@ -1070,27 +1076,33 @@ def run_kernel(
             reached[i] = False
         steps = 0
         while steps < cap:
-            # GridWorld.step (default rules)
-            for i in range(n):
-                prop[i] = env_pos[i] if env_fin[i] else moves[i, env_pos[i], actions[i]]
-            collided = _resolve(env_pos, prop, hit, bad, n) if n > 1 else False
-            if collided:
-                env_coll[0] += 1
-            for i in range(n):
-                rewards[i] = 0.0
-                arrived[i] = False
-                if env_fin[i]:
-                    continue
-                if prop[i] == goals[i]:
-                    rewards[i] = goal_r
-                    arrived[i] = True
-                    env_fin[i] = True
-                elif collided and hit[i]:
-                    rewards[i] = coll_r
-                else:
-                    rewards[i] = step_r
-            for i in range(n):
-                env_pos[i] = prop[i]
+            if rules:  # GridWorld._step_rules
+                if _world.step_rules(
+                    env_pos, env_fin, actions, prop, rewards, arrived, hit, bumped, waiting, bad,
+                    moves, goals, shared_cells, rule_rew, rule_flags,
+                ):  # fmt: skip
+                    env_coll[0] += 1
+            else:  # GridWorld.step (default rules)
+                for i in range(n):
+                    prop[i] = env_pos[i] if env_fin[i] else moves[i, env_pos[i], actions[i]]
+                collided = _resolve(env_pos, prop, hit, bad, n) if n > 1 else False
+                if collided:
+                    env_coll[0] += 1
+                for i in range(n):
+                    rewards[i] = 0.0
+                    arrived[i] = False
+                    if env_fin[i]:
+                        continue
+                    if prop[i] == goals[i]:
+                        rewards[i] = goal_r
+                        arrived[i] = True
+                        env_fin[i] = True
+                    elif collided and hit[i]:
+                        rewards[i] = coll_r
+                    else:
+                        rewards[i] = step_r
+                for i in range(n):
+                    env_pos[i] = prop[i]
             steps += 1
             n_still = 0
             for idx in range(n_active):
@@ -1207,4 +1219,4 @@ def run_kernel(
 
 # The per-state detector's kernels use the helpers above (imported here, at the end, as they
 # import this module's names); numba resolves them when run_kernel is first compiled.
-from asf.engine import _perstate  # noqa: E402  (not its names: _perstate may be imported first)
+from asf.engine import _perstate, _world  # noqa: E402  (not their names: either may come first)

@@ -290,3 +290,33 @@ def test_every_built_in_method(name: str, storage: str) -> None:
         auto = run_many([RunSpec(**spec, engine="auto")], 1)
         python = run_many([RunSpec(**spec, engine="python")], 1)
         assert auto == python, method
+
+
+RULES = [
+    "cq",
+    "bump_reward=-3,goal_reward=100",
+    "cq,collision_reward=-5,bump_reward=-2",
+    "swaps=true,collision=stay,stay=false",
+    "shared_goal=true,wait_reward=-0.5,free_states=true",
+]
+
+
+@pytest.mark.parametrize("rules", RULES)
+@pytest.mark.parametrize("name", ["b", "tunnel2goal", "isr", "passage-3agents-7x5"])
+@pytest.mark.parametrize(
+    ("method", "storage"), [("asf", "dense"), ("asf", "lazy"), ("region", "dense")]
+)
+def test_rules(rules: str, name: str, method: str, storage: str) -> None:
+    """The grid world under other rules (the general step: bumps, swaps, shared goals, waiting),
+    worlds with goal cells shared in the layout and thin walls (isr, tunnel2goal)."""
+    env_py, env_c = world(name, rules=rules), world(name, rules=rules)
+    assert "step" in vars(env_c)  # the general step, not the default-rules one
+    ag_py = make_agents(env_py, method, storage=storage)
+    ag_c = make_agents(env_c, method, storage=storage)
+    assert compiled_reason(env_c, ag_c) is None
+    a = run_trials(env_py, ag_py, 50, np.random.default_rng(7), greedy_cap=100)
+    b = run_trials_compiled(env_c, ag_c, 50, np.random.default_rng(7), greedy_cap=100)
+    assert_same_result(a, b)
+    assert_same_agents(ag_py, ag_c)
+    assert env_py.positions == env_c.positions and env_py.finished == env_c.finished
+    assert env_py.trial_info() == env_c.trial_info()

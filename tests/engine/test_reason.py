@@ -48,8 +48,8 @@ def test_reason_names_an_agentwise_focus() -> None:
 def test_reason_other_parts() -> None:
     env = world("b")
     assert compiled_reason(env, make_agents(env, "asf", storage="lazy")) is None
-    cq = GridWorld(world("b").layout, rules="cq")
-    assert "rules" in str(compiled_reason(cq, make_agents(cq, "single")))
+    cq = GridWorld(world("b").layout, rules="cq")  # any rules have a compiled counterpart
+    assert compiled_reason(cq, make_agents(cq, "single")) is None
     for method in ("single", "full", "asf", "region", "asf-oscillation"):
         assert compiled_reason(env, make_agents(env, method)) is None
     lazy_region = compiled_reason(env, make_agents(env, "region", storage="lazy"))

@@ -6,30 +6,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asf.envs import RULE_PRESETS, GridWorld, Layout, paper_world, parse_rules, world
+from asf.envs import RULE_PRESETS, GridWorld, paper_world, parse_rules, world
 from tests import hyp
 
 E, S, W, N, STAY = range(5)
 
 
-def _layout(
-    rows: list[str],
-    starts: list[tuple[int, int]],
-    goals: list[tuple[int, int]],
-    walls: list[tuple[tuple[int, int], tuple[int, int]]] = (),
-) -> Layout:  # type: ignore[assignment]
-    w = len(rows[0])
-    cell = lambda rc: rc[0] * w + rc[1]  # noqa: E731
-    return Layout(
-        height=len(rows),
-        width=w,
-        obstacles=frozenset(
-            r * w + c for r, row in enumerate(rows) for c, ch in enumerate(row) if ch == "#"
-        ),
-        starts=tuple(cell(s) for s in starts),
-        goals=tuple(cell(g) for g in goals),
-        walls=frozenset(tuple(sorted((cell(a), cell(b)))) for a, b in walls),
-    )
+_layout = hyp.cell_layout
 
 
 def test_defaults_are_todays_rules() -> None:
