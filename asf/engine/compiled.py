@@ -302,7 +302,7 @@ def _clear_traces(ag: I64, tr_eid: I64, tr_pos: I64, i: int) -> None:
     ag[i, AG_TRACES] = 0
 
 
-@_jit
+@_jit_inline
 def _update(
     q: F64,
     i: int,
@@ -327,7 +327,8 @@ def _update(
     bs_cnt: I64,
     bs_sum: F64,
 ) -> tuple[float, int, float, int]:
-    """``QLambda.update``: returns ``(abs_change, n_changed, td_error, states)``.
+    """``QLambda.update``: returns ``(abs_change, n_changed, td_error, states)``. Inlined
+    where it is called (p1c single 0.51 -> 0.61 of the plain numba loop).
 
     ``row`` and ``next_row`` are the rows of the two keys (:func:`_row`; the keys themselves for
     dense storage); entry ids and ``tr_key`` are in rows too. The traces are kept in insertion
