@@ -14,12 +14,13 @@ Compiled counterparts exist for:
   walls);
 * the learner: :class:`~asf.learners.QLambda` with dense or lazy storage (a lazy table's rows
   held in a growing pool of array rows with a hash from key to row, so memory follows the keys
-  touched, as on the Python path; not for a region focus), any of ``alpha``, ``gamma``, ``lam``,
+  touched, as on the Python path, and a table over the older ones at every expansion), any of
+  ``alpha``, ``gamma``, ``lam``,
   ``trace``, ``watkins``, ``trace_cutoff``, ``initial``, ``record_by_state`` (not
   ``count_visits``);
 * the foci: :class:`~asf.strategies.SingleAgentFocus`, :class:`~asf.strategies.FullStateFocus`,
-  :class:`~asf.strategies.OneLeapFocus`, and :class:`~asf.strategies.RegionFocus` (dense
-  storage, ``grow=True``, any neighbourhood, ``unlocalised`` either way);
+  :class:`~asf.strategies.OneLeapFocus`, and :class:`~asf.strategies.RegionFocus`
+  (``grow=True``, any neighbourhood, ``unlocalised`` either way);
 * the detectors: :class:`~asf.detectors.NeverDetector`,
   :class:`~asf.detectors.DeltaQDetector` (variants ``robust``, ``paper``, ``plateau`` and
   ``gated``, ``record=False``) and :class:`~asf.detectors.PerStateDeltaQDetector` (localised or
@@ -147,11 +148,6 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
             )
         if learner.n_actions != env.n_actions[i] or learner.table.n_keys != focus.n_keys:
             return f"{who}'s learner does not fit its focus and the world's actions"
-        if type(focus) is RegionFocus and type(table) is LazyTable:
-            return (
-                f"{who}'s region focus on lazy storage (a table over each earlier one, at every "
-                "expansion) has no compiled counterpart"
-            )
         growing = type(focus) in (OneLeapFocus, RegionFocus) and not focus.exhausted
         if growing and type(table) is DenseTable:
             after = math.prod(sizes) * learner.n_actions

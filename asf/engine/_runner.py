@@ -8,9 +8,11 @@ Array layouts (``N`` agents, ``A`` actions, ``i`` an agent):
 
 * ``q[i, :n_keys * A]``: agent ``i``'s dense table, row-major; capacity for the table after its
   expansion. For lazy storage, ``q[i, r * A:(r + 1) * A]`` is row ``r`` of a pool that holds the
-  rows of both stages in the order they were created (stage 0's first); ``rowkey[i, r]`` is its
-  key, and the open-addressing hash ``hkey[i, stage]``/``hrow[i, stage]`` (``-1``: empty) maps a
-  key to its row. The pool grows between kernel calls (status 2).
+  rows of every table of the chain (one per expansion: ``LazyTable.refine``) in the order they
+  were created; ``rowkey[i, :, r]`` is its key, its table's place in the chain and its canonical
+  key (the same Q-value in every table); two open-addressing hashes ``hkey``/``hrow[i, which]``
+  (``-1``: empty) map the current table's keys and the canonical keys (to their latest rows) to
+  rows. The pool grows between kernel calls (status 2).
 * ``off[i, stage, s]``, ``strides[i, stage, s, j]``: the focus map in use (stage 0) and the one
   the one-leap expansion switches to (stage 1): key = ``off + sum_j joint[j] * strides[j]``.
 * ``parents[i, k]``: the stage-0 key that stage-1 key ``k`` refines.
@@ -22,6 +24,7 @@ Array layouts (``N`` agents, ``A`` actions, ``i`` an agent):
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from collections.abc import Sequence
@@ -38,9 +41,7 @@ from asf.engine.compiled import (
     AG_CAN_EXPAND,
     AG_COLS,
     AG_FOCUS,
-    AG_ROW0,
     AG_ROWS,
-    AG_STAGE,
     FOCUS_FIXED,
     FOCUS_LEAP,
     FOCUS_REGION,
@@ -213,7 +214,8 @@ def run_compiled(
     lp = np.zeros((n, 5), dtype=np.float64)
     lflags = np.zeros((n, 4), dtype=np.int64)
     ag_state = np.zeros((n, AG_COLS), dtype=np.int64)
-    rowkey = np.zeros((n, pool), dtype=np.int64)
+    rowkey = np.zeros((n, 3, pool), dtype=np.int64)
+    ckp = np.zeros((n, n + 1), dtype=np.int64)
     row_of: list[dict[int, int] | None] = []
     for i, (ag, (m0, m1)) in enumerate(zip(agents, maps, strict=True)):
         _fill_map(off[i, 0], strides[i, 0], m0)
@@ -227,7 +229,18 @@ def run_compiled(
         table = learner.table
         if lazy[i]:
             keys = list(table.rows)  # in the order the rows were created
-            rowkey[i, : len(keys)] = keys
+            rowkey[i, 0, : len(keys)] = keys
+            # an expanding focus starts on the single-agent map: the key is the own state, its
+            # canonical key (asf.engine.compiled._row)
+            rowkey[i, 2, : len(keys)] = keys
+            comps = (
+                focus_components(ag.focus) if type(ag.focus) in (OneLeapFocus, RegionFocus) else ()
+            )
+            stride = 1
+            for j in reversed(comps):
+                ckp[i, j] = stride
+                stride *= sizes[j]
+            ckp[i, n] = stride
             if keys:
                 q[i, : len(keys) * na] = np.array(list(table.rows.values())).ravel()
             ag_state[i, AG_ROWS] = len(keys)
@@ -354,7 +367,7 @@ def run_compiled(
             out_steps, out_ret, out_reached, out_coll, out_qent, ev_int, ev_flt,
             work_i, work_f, work_b, fire_i, fire_f, qtmp, g_last, g_pos, g_order,
             hkey, hrow, rowkey, tr_st, bs_state, bs_cnt, bs_sum, rg, ps,
-            rules, shared_cells, rule_rew, rule_flags,
+            rules, shared_cells, rule_rew, rule_flags, ckp,
         )  # fmt: skip
         if status == 0:
             break
@@ -433,6 +446,13 @@ def _per_state_arrays(
     )  # fmt: skip
 
 
+def focus_components(focus: Any) -> tuple[int, ...]:
+    """The components an expanding focus adds (a region focus's, or every other one)."""
+    if type(focus) is RegionFocus:
+        return tuple(focus.components)
+    return tuple(focus.others())
+
+
 def _fill_rows(table: Any, keys: list[int], values: list[list[float]]) -> None:
     """Put a lazy table's rows back, in the order they were created (a dict keeps it)."""
     rows = table.rows
@@ -477,10 +497,10 @@ def _wider(a: npt.NDArray[Any], width: int) -> npt.NDArray[Any]:
 def _hash(
     rowkey: npt.NDArray[np.int64], ag_state: npt.NDArray[np.int64], lflags: npt.NDArray[np.int64]
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """The lazy tables' hash arrays (two slots per pool row and stage), filled from the rows."""
+    """The lazy tables' two hashes (two slots per pool row each), filled from the rows."""
     from asf.engine.compiled import rehash
 
-    n, pool = rowkey.shape
+    n, _, pool = rowkey.shape
     size = 2 * pool if pool else 1
     hkey = np.full((n, 2, size), -1, dtype=np.int64)
     hrow = np.zeros((n, 2, size), dtype=np.int64)
@@ -533,7 +553,7 @@ def _write_back(
 ) -> RunResult:
     from asf.engine._perstate import ps_reason, ps_state
 
-    tables0 = [ag.learner.table for ag in agents]
+    chains: list[list[Any]] = [[ag.learner.table] for ag in agents]  # lazy tables, oldest first
     n_tracks = ps[9].shape[0]
     ps_named = dict(zip(PS_NAMES, ps, strict=False))
     # expansions: the Python foci expand as they did in the kernel, and give their accounts
@@ -559,6 +579,7 @@ def _write_back(
         assert refinement is not None and refinement.n_keys_after == after
         if lazy[i]:  # a new lazy table over the old one (filled below); a dense one is rebuilt
             ag.learner.refine(refinement)
+            chains[i].append(ag.learner.table)
         ag.expansions.append(
             ExpansionEvent(i, trial, step, agent_step, before, after, refinement.describe(), reason)
         )
@@ -568,12 +589,12 @@ def _write_back(
         keys: list[int] | None = None
         if lazy[i]:
             n_rows = int(ag_state[i, AG_ROWS])
-            split = int(ag_state[i, AG_ROW0]) if ag_state[i, AG_STAGE] == 1 else n_rows
             values = q[i, : n_rows * na].reshape(n_rows, na).tolist()
-            keys = rowkey[i, :n_rows].tolist()
-            _fill_rows(tables0[i], keys[:split], values[:split])
-            if split < n_rows:
-                _fill_rows(learner.table, keys[split:], values[split:])
+            keys = rowkey[i, 0, :n_rows].tolist()
+            stages = rowkey[i, 1, :n_rows]
+            starts = np.searchsorted(stages, np.arange(len(chains[i]) + 1)).tolist()
+            for t, (a, b) in enumerate(itertools.pairwise(starts)):
+                _fill_rows(chains[i][t], keys[a:b], values[a:b])
             table = learner.table
         else:
             nk = int(ag_state[i, 7])

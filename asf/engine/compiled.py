@@ -88,11 +88,17 @@ AG_STAGE = 5  # which focus map is in use (0 current, 1 after the expansion)
 AG_CAN_EXPAND = 6  # 1 while the focus is not exhausted
 AG_NKEYS = 7  # keys of the current table
 AG_TRACES = 8  # live traces
-AG_ROWS = 9  # lazy storage: rows of the pool in use (both stages)
+AG_ROWS = 9  # lazy storage: rows of the pool in use (every table of the chain)
 AG_ROW0 = 10  # lazy storage: first row of the current stage's table
 AG_FOCUS = 11  # what an expansion does: FOCUS_FIXED, FOCUS_LEAP or FOCUS_REGION
 AG_BY_STATE = 12  # states listed in bs_state by the last update
-AG_COLS = 13
+AG_LSTAGE = 13  # lazy storage: tables in the chain before the current one (expansions)
+AG_COLS = 14
+
+# The lazy tables' two hashes (``hkey``/``hrow[:, which]``): the current table's keys, and the
+# canonical keys' latest rows (over every table of the chain).
+H_STAGE = 0
+H_LATEST = 1
 
 FOCUS_FIXED = 0  # single, full: never expands
 FOCUS_LEAP = 1  # one-leap: to the precomputed map of stage 1
@@ -218,35 +224,42 @@ def _slot(key: int, mask: int) -> int:
 
 
 @_jit
-def _probe(hkey: I64, i: int, stage: int, key: int) -> int:
-    """The slot of ``key`` in agent ``i``'s lazy hash of ``stage``, or the empty slot where it
-    goes (linear probing)."""
+def _probe(hkey: I64, i: int, which: int, key: int) -> int:
+    """The slot of ``key`` in agent ``i``'s hash ``which``, or the empty slot where it goes
+    (linear probing)."""
     mask = hkey.shape[2] - 1
     s = _slot(key, mask)
-    while hkey[i, stage, s] != key and hkey[i, stage, s] != -1:
+    while hkey[i, which, s] != key and hkey[i, which, s] != -1:
         s = (s + 1) & mask
     return s
 
 
 @_jit
-def _find(hkey: I64, hrow: I64, i: int, stage: int, key: int) -> int:
-    """The row of ``key`` in agent ``i``'s lazy table of ``stage``, or -1 if not stored."""
-    s = _probe(hkey, i, stage, key)
-    return int(hrow[i, stage, s]) if hkey[i, stage, s] == key else -1
+def _find(hkey: I64, hrow: I64, i: int, which: int, key: int) -> int:
+    """The row of ``key`` in agent ``i``'s hash ``which``, or -1 if it holds none."""
+    s = _probe(hkey, i, which, key)
+    return int(hrow[i, which, s]) if hkey[i, which, s] == key else -1
+
+
+@_jit
+def _put(hkey: I64, hrow: I64, i: int, which: int, key: int, row: int) -> None:
+    s = _probe(hkey, i, which, key)
+    hkey[i, which, s] = key
+    hrow[i, which, s] = row
 
 
 @_jit
 def rehash(hkey: I64, hrow: I64, rowkey: I64, ag: I64, lflags: I64) -> None:
-    """Fill the (empty, ``-1``) hash arrays from the rows of every lazy table."""
+    """Fill the (empty, ``-1``) hash arrays from the rows of every lazy table: the current
+    stage's keys, and every canonical key's latest row."""
     for i in range(ag.shape[0]):
         if lflags[i, LF_LAZY] == 0:
             continue
-        split = ag[i, AG_ROW0] if ag[i, AG_STAGE] == 1 else ag[i, AG_ROWS]
         for r in range(ag[i, AG_ROWS]):
-            stage = 0 if r < split else 1
-            s = _probe(hkey, i, stage, rowkey[i, r])
-            hkey[i, stage, s] = rowkey[i, r]
-            hrow[i, stage, s] = r
+            if rowkey[i, 1, r] == ag[i, AG_LSTAGE]:
+                _put(hkey, hrow, i, H_STAGE, rowkey[i, 0, r], r)
+            if ag[i, AG_FOCUS] != FOCUS_FIXED:
+                _put(hkey, hrow, i, H_LATEST, rowkey[i, 2, r], r)
 
 
 @_jit
@@ -257,34 +270,54 @@ def _row(
     key: int,
     joint: I64,
     ag: I64,
-    lflags: I64,
     lp: F64,
-    off: I64,
-    strides: I64,
     hkey: I64,
     hrow: I64,
     rowkey: I64,
+    ckp: I64,
+    rg: Any,
 ) -> int:
-    """The row of ``key`` in agent ``i``'s table (``rows[key]``): the key itself for dense
-    storage; for lazy storage its row in the pool, created on first touch as
-    ``_LazyRows.__missing__`` creates it -- a copy of the parent's row (the stage-0 key of the
-    same joint state ``joint``) if the parent table holds one, else the initial value.
-    The caller guarantees a free row (the check at the start of a trial)."""
-    if lflags[i, LF_LAZY] == 0:
-        return key
-    stage = ag[i, AG_STAGE]
-    s = _probe(hkey, i, stage, key)
-    if hkey[i, stage, s] == key:
-        return int(hrow[i, stage, s])
+    """The row of ``key`` in agent ``i``'s lazy table (``rows[key]``), created on first touch
+    as ``_LazyRows.__missing__`` creates it: a copy of what the chain of older tables holds for
+    the same joint state ``joint`` -- the latest row of its canonical key (the own state, with
+    the other agents' states once that state sees them), else, for a state that sees them, the
+    latest row of the own state alone -- or the initial value. The caller guarantees a free row
+    (the check at the start of a trial).
+
+    The canonical key names the same Q-value in every table of the chain: ``own`` before the
+    state sees the others, ``n_own + own * P + packed(others)`` after (``ckp``: the others'
+    strides and ``P``, their product)."""
+    s = _probe(hkey, i, H_STAGE, key)
+    if hkey[i, H_STAGE, s] == key:
+        return int(hrow[i, H_STAGE, s])
     r = ag[i, AG_ROWS]
-    hkey[i, stage, s] = key
-    hrow[i, stage, s] = r
-    rowkey[i, r] = key
+    hkey[i, H_STAGE, s] = key
+    hrow[i, H_STAGE, s] = r
+    rowkey[i, 0, r] = key
+    rowkey[i, 1, r] = ag[i, AG_LSTAGE]
     ag[i, AG_ROWS] = r + 1
-    base = r * na
     p = -1
-    if stage == 1:
-        p = _find(hkey, hrow, i, 0, _key(off, strides, i, 0, joint, joint.shape[0]))
+    ck = key
+    focus = ag[i, AG_FOCUS]
+    if focus != FOCUS_FIXED:
+        own = joint[i]
+        n = joint.shape[0]
+        if focus == FOCUS_LEAP:
+            sees = ag[i, AG_STAGE] == 1
+        else:
+            sees = rg[2][i, own] != 0
+        ck = own
+        if sees:
+            ck = rg[0][i] + own * ckp[i, n]
+            for j in range(n):
+                ck += joint[j] * ckp[i, j]
+        if ag[i, AG_LSTAGE] > 0:
+            p = _find(hkey, hrow, i, H_LATEST, ck)
+            if p < 0 and sees:
+                p = _find(hkey, hrow, i, H_LATEST, own)
+        _put(hkey, hrow, i, H_LATEST, ck, r)
+    rowkey[i, 2, r] = ck
+    base = r * na
     if p >= 0:
         for a in range(na):
             q[i, base + a] = q[i, p * na + a]
@@ -293,6 +326,16 @@ def _row(
         for a in range(na):
             q[i, base + a] = init
     return int(r)
+
+
+@_jit
+def _lazy_stage(i: int, ag: I64, hkey: I64) -> None:
+    """A lazy table's expansion: a new, empty table over the old ones (``LazyTable.refine``);
+    nothing is copied until a key is touched."""
+    ag[i, AG_LSTAGE] += 1
+    ag[i, AG_ROW0] = ag[i, AG_ROWS]
+    for s in range(hkey.shape[2]):
+        hkey[i, H_STAGE, s] = -1
 
 
 @_jit
@@ -634,13 +677,10 @@ def _expand(
     parents: I64,
 ) -> None:
     """The one-leap expansion: every new key's row copied from its parent's (eq. 3.3), the
-    focus exhausted. A lazy table copies nothing here: its new stage starts empty and copies a
-    parent's row when a key is first touched (:func:`_row`)."""
+    focus exhausted. A lazy table copies nothing (:func:`_lazy_stage`)."""
     before = ag[i, AG_NKEYS]
     after = nkeys_next[i]
-    if lflags[i, LF_LAZY] != 0:
-        ag[i, AG_ROW0] = ag[i, AG_ROWS]
-    else:
+    if lflags[i, LF_LAZY] == 0:
         for k in range(before * na):
             qtmp[k] = q[i, k]
         for k in range(after):
@@ -703,7 +743,16 @@ def _region_plan(
 
 @_jit
 def _region_commit(
-    q: F64, qtmp: F64, i: int, na: int, ag: I64, nkeys_next: I64, off: I64, strides: I64, rg: Any
+    q: F64,
+    qtmp: F64,
+    i: int,
+    na: int,
+    ag: I64,
+    nkeys_next: I64,
+    off: I64,
+    strides: I64,
+    rg: Any,
+    lazy: bool,
 ) -> None:
     """The region expansion planned by :func:`_region_plan`: a newly expanded state's keys all
     start from its old row (eq. 3.3), the other states' rows move to their new keys."""
@@ -711,16 +760,17 @@ def _region_commit(
     n = sizes.shape[0]
     n_own = sizes[i]
     after = nkeys_next[i]
-    for k in range(ag[i, AG_NKEYS] * na):
-        qtmp[k] = q[i, k]
-    for s in range(n_own):
-        old = off[i, 0, s]
-        new = off[i, 1, s]
-        end = off[i, 1, s + 1] if s + 1 < n_own else after
-        for t in range(end - new):
-            src = (old + t if seen[i, s] != 0 else old) * na
-            for a in range(na):
-                q[i, (new + t) * na + a] = qtmp[src + a]
+    if not lazy:  # a lazy table copies nothing (_lazy_stage)
+        for k in range(ag[i, AG_NKEYS] * na):
+            qtmp[k] = q[i, k]
+        for s in range(n_own):
+            old = off[i, 0, s]
+            new = off[i, 1, s]
+            end = off[i, 1, s + 1] if s + 1 < n_own else after
+            for t in range(end - new):
+                src = (old + t if seen[i, s] != 0 else old) * na
+                for a in range(na):
+                    q[i, (new + t) * na + a] = qtmp[src + a]
     left = False
     for s in range(n_own):
         off[i, 0, s] = off[i, 1, s]
@@ -847,6 +897,7 @@ def _on_verdict(
     ev_flt: F64,
     rg: Any,
     ps: Any,
+    hkey: I64,
 ) -> bool:
     """``Agent._expand`` on a verdict (the focus not exhausted): the focus expands or
     declines; on an expansion the event is recorded, traces are dropped and the detector reset.
@@ -874,10 +925,13 @@ def _on_verdict(
         fire_i[2] = ps[8][i, 1]
         fire_i[3] = localised
     _record_event(i, trial, ag, nkeys_next, ctl, ev_int, ev_flt, fire_i, fire_f)
+    lazy = lflags[i, LF_LAZY] != 0
     if focus == FOCUS_REGION:
-        _region_commit(q, qtmp, i, na, ag, nkeys_next, off, strides, rg)
+        _region_commit(q, qtmp, i, na, ag, nkeys_next, off, strides, rg, lazy)
     else:
         _expand(q, qtmp, i, na, ag, lflags, nkeys_next, parents)
+    if lazy:
+        _lazy_stage(i, ag, hkey)
     _clear_traces(ag, tr_eid, tr_pos, i)
     if kind == KIND_PER_STATE:
         _perstate.ps_reset(i, ps[9].shape[0], ps[7], ps[8], ps[5])
@@ -1009,6 +1063,7 @@ def run_kernel(
     shared_cells: B1,
     rule_rew: F64,
     rule_flags: I64,
+    ckp: I64,
 ) -> int:
     """Run trials ``ctl[0] ..`` of ``runner._run``: learning trials ``1 .. n_trials``, then the
     greedy trial ``n_trials + 1`` if ``greedy_cap > 0``.
@@ -1043,7 +1098,7 @@ def run_kernel(
             return 1
         # at most one new row per decision, and one after an expansion
         for i in range(n):
-            if lflags[i, LF_LAZY] != 0 and ag[i, AG_ROWS] + cap + 3 > rowkey.shape[1]:
+            if lflags[i, LF_LAZY] != 0 and ag[i, AG_ROWS] + cap + 3 > rowkey.shape[2]:
                 return 2
         # env.reset
         for i in range(n):
@@ -1061,9 +1116,7 @@ def run_kernel(
                 last_joint[i, j] = env_pos[j]
             base = na * key
             if lflags[i, LF_LAZY] != 0:
-                base = na * _row(
-                    q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
-                )
+                base = na * _row(q, i, na, key, env_pos, ag, lp, hkey, hrow, rowkey, ckp, rg)
             if learn:
                 a, _g = _select(q, i, base, na, eps[i, trial], u, ctl)
             else:
@@ -1122,8 +1175,7 @@ def run_kernel(
                     base = na * key
                     if lflags[i, LF_LAZY] != 0:
                         base = na * _row(
-                            q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow,
-                            rowkey,
+                            q, i, na, key, env_pos, ag, lp, hkey, hrow, rowkey, ckp, rg,
                         )  # fmt: skip
                     a = _greedy(q, i, base, na, _row_max(q, i, base, na), u, ctl)
                     ag[i, AG_ACTION] = a
@@ -1136,8 +1188,7 @@ def run_kernel(
                     k0 = ag[i, AG_KEY]
                     if lflags[i, LF_LAZY] != 0:
                         k0 = _row(
-                            q, i, na, k0, last_joint[i], ag, lflags, lp, off, strides, hkey,
-                            hrow, rowkey,
+                            q, i, na, k0, last_joint[i], ag, lp, hkey, hrow, rowkey, ckp, rg,
                         )  # fmt: skip
                     total, changed, delta, n_states = _update(
                         q, i, na, k0, ag[i, AG_ACTION], r, k0, False, True,
@@ -1153,7 +1204,7 @@ def run_kernel(
                         _on_verdict(
                             i, trial, n_fired, q, qtmp, na, ag, lflags, nkeys_next, parents, off,
                             strides, tr_eid, tr_pos, dipr, dint, dflt, g_pos, g_order, fire_i,
-                            fire_f, ctl, ev_int, ev_flt, rg, ps,
+                            fire_f, ctl, ev_int, ev_flt, rg, ps, hkey,
                         )  # fmt: skip
                     actions[i] = 0
                     reached[i] = True
@@ -1162,15 +1213,12 @@ def run_kernel(
                 lazy = lflags[i, LF_LAZY] != 0
                 rn = key
                 if lazy:
-                    rn = _row(
-                        q, i, na, key, env_pos, ag, lflags, lp, off, strides, hkey, hrow, rowkey
-                    )
+                    rn = _row(q, i, na, key, env_pos, ag, lp, hkey, hrow, rowkey, ckp, rg)
                 a, greedy = _select(q, i, rn * na, na, eps[i, trial], u, ctl)
                 r0 = ag[i, AG_KEY]
                 if lazy:
                     r0 = _row(
-                        q, i, na, r0, last_joint[i], ag, lflags, lp, off, strides, hkey, hrow,
-                        rowkey,
+                        q, i, na, r0, last_joint[i], ag, lp, hkey, hrow, rowkey, ckp, rg,
                     )  # fmt: skip
                 total, changed, delta, n_states = _update(
                     q, i, na, r0, ag[i, AG_ACTION], r, rn, greedy, False,
@@ -1188,7 +1236,7 @@ def run_kernel(
                     and _on_verdict(
                         i, trial, n_fired, q, qtmp, na, ag, lflags, nkeys_next, parents, off,
                         strides, tr_eid, tr_pos, dipr, dint, dflt, g_pos, g_order, fire_i,
-                        fire_f, ctl, ev_int, ev_flt, rg, ps,
+                        fire_f, ctl, ev_int, ev_flt, rg, ps, hkey,
                     )
                 ):  # fmt: skip
                     key = _key(off, strides, i, ag[i, AG_STAGE], env_pos, n)

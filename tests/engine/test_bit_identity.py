@@ -123,9 +123,8 @@ def run_both(
     return (res_py, ag_py, env_py, rng_py), (res_c, ag_c, env_c, rng_c)
 
 
-#: Every case on both storages, but a region focus on dense storage only (on lazy storage it
-#: has no compiled counterpart: ``test_every_built_in_method`` runs it).
-STORED = [(m, p, st) for m, p in CASES for st in ("dense", "lazy") if (m, st) != ("region", "lazy")]
+#: Every case on both storages.
+STORED = [(m, p, st) for m, p in CASES for st in ("dense", "lazy")]
 
 
 @pytest.mark.parametrize("name", WORLDS)

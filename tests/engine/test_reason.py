@@ -52,8 +52,7 @@ def test_reason_other_parts() -> None:
     assert compiled_reason(cq, make_agents(cq, "single")) is None
     for method in ("single", "full", "asf", "region", "asf-oscillation"):
         assert compiled_reason(env, make_agents(env, method)) is None
-    lazy_region = compiled_reason(env, make_agents(env, "region", storage="lazy"))
-    assert str(lazy_region).startswith("agent 0's region focus on lazy storage")
+    assert compiled_reason(env, make_agents(env, "region", storage="lazy")) is None
     fixed = compiled_reason(env, make_agents(env, "region", {"grow": False}))
     assert fixed == "agent 0's focus RegionFocus(grow=False) has no compiled counterpart"
     recording = make_agents(env, "region")
