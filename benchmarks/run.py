@@ -27,6 +27,10 @@ in the same process or the same command as its baseline, interleaved):
 ``p4_paper_suite_seconds``
     ``asf reproduce`` with its defaults, wall seconds, for each engine (compile or cache load
     included), and ``p4_speedup_2_workers``: 1 worker over 2 (default engine).
+``p5_sweep_1000_runs_speedup``
+    ``asf sweep`` of 1,000 runs of ASF-Q on world (b), 100 trials each: the Python engine's
+    wall seconds over the compiled engine's (start-up, the store, compile or cache load
+    included).
 
 The machine's CPU count and load average are written beside them; no number here is a limit.
 """
@@ -290,18 +294,20 @@ def p3(compiled: bool) -> dict[str, float]:
     return {"peak": after / unit, "before": before / unit}
 
 
+def _asf_seconds(argv: list[str], workers: int) -> float:
+    """Wall seconds of one ``asf`` command in a fresh process (start-up included)."""
+    cmd = [sys.executable, "-c", "import sys; from asf.cli import main; sys.exit(main())"]
+    t0 = time.perf_counter()
+    subprocess.run(
+        [*cmd, *argv, "--workers", str(workers)], cwd=ROOT, check=True, stdout=subprocess.DEVNULL
+    )
+    return time.perf_counter() - t0
+
+
 def _reproduce(engine: str, workers: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-c", "import sys; from asf.cli import main; sys.exit(main())"]
         argv = ["reproduce", "--out", str(Path(tmp) / "r"), "-q", "--engine", engine]
-        t0 = time.perf_counter()
-        subprocess.run(
-            [*cmd, *argv, "--workers", str(workers)],
-            cwd=ROOT,
-            check=True,
-            stdout=subprocess.DEVNULL,
-        )
-        return time.perf_counter() - t0
+        return _asf_seconds(argv, workers)
 
 
 def p4(repeats: int, python_repeats: int) -> dict[str, Any]:
@@ -315,6 +321,35 @@ def p4(repeats: int, python_repeats: int) -> dict[str, Any]:
         "compiled_speedup": median(python) / median(compiled),
         "one_worker_seconds": median(one),
         "speedup_2_workers": median(one) / median(compiled),
+        "workers": workers,
+    }
+
+
+#: The sweep of p5: 1,000 runs of ASF-Q on world (b), the paper's 100 trials each.
+SWEEP_1000 = 'runs = 1000\ntrials = 100\n[env]\nworld = "b"\n[methods.asf]\n'
+
+
+def _sweep(engine: str, workers: int) -> float:
+    """Wall seconds of ``asf sweep`` on :data:`SWEEP_1000` into a fresh store."""
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = Path(tmp) / "sweep.toml"
+        spec.write_text(SWEEP_1000, encoding="utf-8")
+        argv = ["sweep", str(spec), "--out", str(Path(tmp) / "s"), "-q", "--engine", engine]
+        return _asf_seconds(argv, workers)
+
+
+def p5(repeats: int) -> dict[str, Any]:
+    """A 1,000-run sweep of world (b) (``asf sweep``, start-up, store and compile or cache load
+    included), each engine, the machine's workers (at most 2); repeats interleaved."""
+    workers = min(2, os.cpu_count() or 1)
+    python, compiled = [], []
+    for _ in range(repeats):
+        python.append(_sweep("python", workers))
+        compiled.append(_sweep("auto", workers))
+    return {
+        "python_seconds": median(python),
+        "compiled_seconds": median(compiled),
+        "speedup": median(python) / median(compiled),
         "workers": workers,
     }
 
@@ -339,6 +374,9 @@ def main(argv: list[str] | None = None) -> int:
     res["p2"] = p2(max(1, reps - 2))
     print("p4 ...", file=sys.stderr)
     res["p4"] = p4(1 if args.quick else 3, 1)
+    print("p5 ...", file=sys.stderr)
+    res["p5"] = p5(1 if args.quick else 3)
+    res["p5_sweep_1000_runs_speedup"] = res["p5"]["speedup"]
     res["p1_ratio_vs_minimal_loop"] = res["p1"]["ratio"]
     res["p1c_ratio_compiled_vs_numba_loop"] = {m: v["ratio"] for m, v in res["p1c"].items()}
     res["p2_step_cost_large_over_small"] = {k: res["p2"][k] for k in ("python", "compiled")}
@@ -407,6 +445,15 @@ def main(argv: list[str] | None = None) -> int:
             "p4_speedup_2_workers",
             f"{p4r['speedup_2_workers']:.2f}",
             f"1 worker {p4r['one_worker_seconds']:.1f} s",
+        )
+    )
+    p5r = res["p5"]
+    rows.append(
+        (
+            "p5_sweep_1000_runs_speedup",
+            f"{p5r['speedup']:.1f}",
+            f"python {p5r['python_seconds']:.1f} s, compiled {p5r['compiled_seconds']:.1f} s, "
+            f"{p5r['workers']} workers",
         )
     )
     width = max(len(r[0]) for r in rows)

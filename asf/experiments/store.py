@@ -143,8 +143,14 @@ def is_sweep_folder(path: str | os.PathLike[str]) -> bool:
     return (Path(path) / STORE_FILE).is_file()
 
 
+#: The store's JSON form (sorted keys, no spaces, no NaN). One encoder for every value:
+#: ``json.dumps`` with options builds a new encoder per call, which was half the cost of storing
+#: a run's trials (two small lists per trial).
+_ENCODER = json.JSONEncoder(sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
 def _json(value: Any) -> str:
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return _ENCODER.encode(value)
 
 
 def _loads(text: str, where: str) -> Any:
