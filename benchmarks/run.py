@@ -16,6 +16,9 @@ in the same process or the same command as its baseline, interleaved):
     the compiled engine (``asf.engine.run_trials_compiled``) over the plain numba whole loop of the
     same algorithm (``minimal_numba.py``), per method (single, full, asf with the literal rule,
     which the loops implement), world (b); trajectories checked identical.
+``p1c_region_over_asf``
+    the compiled engine's agent-steps per second for region (its per-state detector) over asf's
+    (the literal rule), world (b), interleaved.
 ``p2_step_cost_large_over_small``
     seconds per agent-step at a joint table of 10^6 keys (3 agents on 10 x 10, method full;
     dense for the Python engine, lazy for the compiled one) over a 125-entry one (world (b),
@@ -67,16 +70,20 @@ def median(xs: list[float]) -> float:
     return float(statistics.median(xs))
 
 
-def _asf_runs(world: str, method: str, seeds: list[int], trials: int, compiled: bool) -> tuple:
+def _asf_runs(
+    world: str, method: str, seeds: list[int], trials: int, compiled: bool, literal: bool = True
+) -> tuple:
     """(seconds, agent-steps, per-seed (steps, expansions)) of asf on ``seeds``; agents built
-    outside the timed part, the literal rule for ΔQ detectors (what the loops implement)."""
+    outside the timed part, with ``literal`` the literal rule for ΔQ detectors (what the loops
+    implement), else the method's own detector."""
     gc.collect()
     total, steps, out = 0.0, 0, []
     run = run_trials_compiled if compiled else run_trials
     for seed in seeds:
         env = paper_world(world)
         agents = make_agents(env, method)
-        literal_detectors(agents)
+        if literal:
+            literal_detectors(agents)
         t0 = time.perf_counter()
         res = run(env, agents, trials, np.random.default_rng(seed))
         total += time.perf_counter() - t0
@@ -149,6 +156,17 @@ def p1c(repeats: int, seeds: list[int]) -> dict[str, Any]:
             "loop_agent_steps_per_s": median(rates["loop"]),
             "identical_trajectories": same,
         }
+    # region (RegionFocus + PerStateDeltaQDetector, its own detector) against asf, both compiled
+    rates = {"region": [], "asf": []}
+    _asf_runs("b", "region", seeds[:1], 3, True, False)
+    for rep in range(repeats):
+        for method in ("region", "asf") if rep % 2 == 0 else ("asf", "region"):
+            secs, n, _ = _asf_runs("b", method, seeds, 100, True, method == "asf")
+            rates[method].append(n / secs)
+    out["region_over_asf"] = {
+        "ratio": median([a / b for a, b in zip(rates["region"], rates["asf"], strict=True)]),
+        "engine_agent_steps_per_s": median(rates["region"]),
+    }
     return out
 
 
@@ -370,6 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     res["p1"] = p1(reps, seeds)
     print("p1c ...", file=sys.stderr)
     res["p1c"] = p1c(reps, seeds)
+    res["p1c_region_over_asf"] = res["p1c"].pop("region_over_asf")
     print("p2 ...", file=sys.stderr)
     res["p2"] = p2(max(1, reps - 2))
     print("p4 ...", file=sys.stderr)
@@ -396,6 +415,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{res['p1']['minimal_agent_steps_per_s'] / 1e3:.0f}k agent-steps/s",
         ),
     ]
+    region = res["p1c_region_over_asf"]
     for m, v in res["p1c"].items():
         rows.append(
             (
@@ -405,6 +425,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"{v['loop_agent_steps_per_s'] / 1e6:.2f}M agent-steps/s",
             )
         )
+    rows.append(
+        (
+            "p1c_region_over_asf[compiled]",
+            f"{region['ratio']:.2f}",
+            f"region {region['engine_agent_steps_per_s'] / 1e6:.2f}M agent-steps/s (its own "
+            "per-state detector; asf with the literal rule)",
+        )
+    )
     p2r = res["p2"]
     for engine in ("python", "compiled"):
         rows.append(

@@ -283,23 +283,26 @@ class PerStateDeltaQDetector(ConvergenceDetector):
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         st = fields(state, type(self).__name__, ("count", "tracks", "samples"))
-        tracks: dict[int | None, _Track] = {}
+        tracks: list[tuple[int | None, dict[str, Any]]] = []
+        seen: set[int | None] = set()
         keys = ("window", "signed", "means", "count", "next_sample", "max_mean", "max_diff")
         for i, item in enumerate(as_list(st["tracks"], "tracks")):
             s, rec = as_list(item, f"tracks[{i}]", 2)
             state_id = None if s is None else _int(s, f"tracks[{i}] state")
-            if state_id in tracks:
+            if state_id in seen:
                 raise ValueError(f"tracks[{i}]: state {state_id} appears twice")
+            seen.add(state_id)
             r = fields(rec, f"tracks[{i}]", keys)
-            t = _Track(self.w, self.sigma)
-            t.window.extend(as_floats(r["window"], "window", max_length=self.w))
-            t.signed.extend(as_floats(r["signed"], "signed", max_length=self.w))
-            t.means.extend(as_floats(r["means"], "means", max_length=self.sigma + 1))
-            t.count = _int(r["count"], "count")
-            t.next_sample = _int(r["next_sample"], "next_sample")
-            t.max_mean = as_float(r["max_mean"], "max_mean")
-            t.max_diff = as_float(r["max_diff"], "max_diff")
-            tracks[state_id] = t
+            checked = {
+                "window": as_floats(r["window"], "window", max_length=self.w),
+                "signed": as_floats(r["signed"], "signed", max_length=self.w),
+                "means": as_floats(r["means"], "means", max_length=self.sigma + 1),
+                "count": _int(r["count"], "count"),
+                "next_sample": _int(r["next_sample"], "next_sample"),
+                "max_mean": as_float(r["max_mean"], "max_mean"),
+                "max_diff": as_float(r["max_diff"], "max_diff"),
+            }
+            tracks.append((state_id, checked))
         samples = []
         for i, row in enumerate(as_list(st["samples"], "samples")):
             step, s, index, mean, diff, drift, fired = as_list(row, f"samples[{i}]", 7)
@@ -314,8 +317,31 @@ class PerStateDeltaQDetector(ConvergenceDetector):
                     as_bool(fired, "fired"),
                 )
             )
-        self._tracks = tracks
-        self._count = _int(st["count"], "count")
+        self._restore(tracks, _int(st["count"], "count"), samples)
+
+    def _restore(
+        self,
+        tracks: Iterable[tuple[int | None, Mapping[str, Any]]],
+        count: int,
+        samples: list[PerStateSample],
+    ) -> None:
+        """Set the whole state from values already checked: ``tracks`` in insertion order, as
+        ``(state, {"window", "signed", "means", "count", "next_sample", "max_mean",
+        "max_diff"})`` (:meth:`load_state_dict` checks them; the compiled engine hands back its
+        own, skipping the checks, as it does for :class:`~asf.detectors.DeltaQDetector`)."""
+        out: dict[int | None, _Track] = {}
+        for state_id, r in tracks:
+            t = _Track(self.w, self.sigma)
+            t.window.extend(r["window"])
+            t.signed.extend(r["signed"])
+            t.means.extend(r["means"])
+            t.count = r["count"]
+            t.next_sample = r["next_sample"]
+            t.max_mean = r["max_mean"]
+            t.max_diff = r["max_diff"]
+            out[state_id] = t
+        self._tracks = out
+        self._count = count
         self.samples = samples
 
     def observe(self, stats: UpdateStats) -> Verdict | None:

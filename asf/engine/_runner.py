@@ -328,10 +328,13 @@ def run_compiled(
         dflt[i] = (st["max_mean"], st["max_diff"], st["min_mean"])
 
     eps = np.zeros((n, n_trials + 2), dtype=np.float64)
+    # one division per trial, in numpy: an IEEE division like Python's, the same doubles (a
+    # Python loop over 100 trials and 2 agents took 25 us of a 2 ms run of world b)
+    trials = np.arange(1, n_trials + 1, dtype=np.float64)
     for i, ag in enumerate(agents):
         ex = ag.exploration
-        for t in range(1, n_trials + 1):
-            eps[i, t] = ex.epsilon0 / t if ex.schedule == "paper" else ex.epsilon0
+        e0 = float(ex.epsilon0)
+        eps[i, 1 : n_trials + 1] = e0 / trials if ex.schedule == "paper" else e0
 
     n_total = n_trials + (1 if greedy_cap is not None else 0)
     out_steps = np.zeros(n_total, dtype=np.int64)
@@ -463,6 +466,8 @@ def _fill_rows(table: Any, keys: list[int], values: list[list[float]]) -> None:
 #: One-leap expansions planned before (the full map and its parents, by the map expanded): a
 #: sweep builds the same maps run after run, and planning one costs about 0.3 ms per agent.
 _LEAPS: dict[tuple[FocusMap, tuple[int, ...]], tuple[FocusMap, npt.NDArray[np.int64] | None]] = {}
+#: Largest parents array :data:`_LEAPS` keeps (keys of the full map).
+_LEAP_KEEP = 1_000_000
 
 
 def _leap(
@@ -478,7 +483,9 @@ def _leap(
         par.flags.writeable = False
     if len(_LEAPS) >= 64:
         _LEAPS.clear()
-    _LEAPS[m0, others] = (m1, par)
+    # parents of large maps are not kept (at most 64 x 8 MB): planning them is small beside the
+    # run of a table that size
+    _LEAPS[m0, others] = (m1, par if par is not None and len(par) <= _LEAP_KEEP else None)
     return m1, par if dense else None
 
 
@@ -610,8 +617,9 @@ def _write_back(
             eid = key * na + action if accumulating else key
             traces[eid] = [rows[key], action, float(tr_e[i, t]), key]
         learner._trial_step[0] = int(ag_state[i, 4])
-        if ps_dets[i] is not None:
-            ps_dets[i].load_state_dict(ps_state(ps_dets[i], i, n_tracks, ps_named))
+        if ps_dets[i] is not None:  # the kernel's own values: no checks (as for DeltaQDetector)
+            st = ps_state(ps_dets[i], i, n_tracks, ps_named)
+            ps_dets[i]._restore(st["tracks"], st["count"], [])
         det = dets[i]
         if det is not None:
             d = dint[i].tolist()
