@@ -197,10 +197,15 @@ class QLambda(TabularLearner):
             # key start unvisited (the counts belonged to the parent, not to any one child).
             parents = refinement.parents()
             n_children = np.bincount(parents, minlength=refinement.n_keys_before)
+            # the one child of every parent that has one; the visited parents are few, the keys
+            # many (a loop over 91,125 keys took 20 ms a refinement), and the dict keeps the
+            # order of the new keys, ascending
+            only = np.flatnonzero(n_children[parents] == 1)
+            child = np.full(refinement.n_keys_before, -1, dtype=np.int64)
+            child[parents[only]] = only
             old = self.visits
-            self.visits = {
-                k: old[p] for k, p in enumerate(parents.tolist()) if n_children[p] == 1 and p in old
-            }
+            moved = ((int(child[p]), c) for p, c in old.items() if child[p] >= 0)
+            self.visits = dict(sorted(moved))
 
     def coarsen(self, refinement: Refinement) -> None:
         """Merge keys again (contraction): rows by visit-weighted mean, see ``DenseTable.coarsen``.

@@ -421,3 +421,26 @@ def test_initial_value_is_validated() -> None:
     for bad in (math.nan, math.inf):
         with pytest.raises(ValueError, match="initial must be a finite number"):
             QLambda(3, 2, initial=bad)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_refine_keeps_the_counts_of_renumbered_keys_only(data: st.DataObject) -> None:
+    """After a refinement, a key that only renumbers an old key keeps its visit counts, in the
+    order of the new keys; the children of a split key start unvisited."""
+    agent, sizes = data.draw(hyp.focus_problems())
+    old_map = data.draw(hyp.focus_maps(agent, sizes))
+    others = [j for j in range(len(sizes)) if j != agent]
+    states = data.draw(st.sets(st.integers(0, sizes[agent] - 1)))
+    new_map = old_map.with_seen(states, data.draw(st.sets(st.sampled_from(others), min_size=1)))
+    r = MapRefinement(old_map, new_map)
+    learner = QLambda(old_map.n_keys, 2, count_visits=True)
+    visited = data.draw(st.sets(st.integers(0, old_map.n_keys - 1)))
+    learner.visits = {k: [k + 1, 2 * k] for k in sorted(visited, reverse=True)}
+    old = dict(learner.visits)
+    learner.refine(r)
+    parents = r.parents().tolist()
+    children = [parents.count(p) for p in range(old_map.n_keys)]
+    expected = {k: old[p] for k, p in enumerate(parents) if children[p] == 1 and p in old}
+    assert learner.visits == expected
+    assert list(learner.visits) == sorted(expected)
