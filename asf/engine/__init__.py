@@ -14,7 +14,8 @@ Compiled counterparts exist for:
   walls);
 * the learner: :class:`~asf.learners.QLambda` with dense or lazy storage (a lazy table's rows
   held in a growing pool of array rows with a hash from key to row, so memory follows the keys
-  touched, as on the Python path, and a table over the older ones at every expansion), any of
+  touched, as on the Python path, and a table over the older ones at every expansion, a chain
+  made before the run included), any of
   ``alpha``, ``gamma``, ``lam``,
   ``trace``, ``watkins``, ``trace_cutoff``, ``initial``, ``record_by_state`` (not
   ``count_visits``);
@@ -48,6 +49,7 @@ import importlib.util
 import logging
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -63,6 +65,7 @@ from asf.experiments.runner import RunResult
 from asf.exploration import EpsilonGreedy
 from asf.learners.qlambda import QLambda
 from asf.qtable import DenseTable, LazyTable
+from asf.strategies.component import MapRefinement
 from asf.strategies.paper import FullStateFocus, OneLeapFocus, SingleAgentFocus
 from asf.strategies.region import RegionFocus
 
@@ -134,10 +137,10 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
         table = learner.table
         if (learner.storage, type(table)) not in (("dense", DenseTable), ("lazy", LazyTable)):
             return f"{who}'s learner storage {learner.storage!r} has no compiled counterpart"
-        if type(table) is LazyTable and table.rows._parent is not None:
+        if type(table) is LazyTable and not _chain_of_maps(table, focus):
             return (
-                f"{who}'s lazy table was refined before this run (its untouched rows read an "
-                "older table), which the compiled engine does not carry"
+                f"{who}'s lazy table reads untouched rows from older tables by a refinement "
+                "other than a focus map's, which has no compiled counterpart"
             )
         if learner.count_visits:
             return f"{who}'s learner QLambda(count_visits=True) has no compiled counterpart"
@@ -160,6 +163,19 @@ def _reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:
         if type(ex) is not EpsilonGreedy:
             return f"{who}'s exploration {type(ex).__name__} has no compiled counterpart"
     return None
+
+
+def _chain_of_maps(table: LazyTable, focus: object) -> bool:
+    """Whether a lazy table's chain of older tables (if any) comes from map refinements of a
+    one-leap or region focus, which the compiled engine loads."""
+    rows: Any = table.rows
+    if rows._parent is not None and type(focus) not in (OneLeapFocus, RegionFocus):
+        return False
+    while rows._parent is not None:
+        if type(getattr(rows._parent, "__self__", None)) is not MapRefinement:
+            return False
+        rows = rows._parent_rows
+    return True
 
 
 def compiled_reason(env: MultiAgentEnv, agents: Sequence[Agent]) -> str | None:

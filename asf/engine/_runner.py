@@ -41,6 +41,8 @@ from asf.engine.compiled import (
     AG_CAN_EXPAND,
     AG_COLS,
     AG_FOCUS,
+    AG_LSTAGE,
+    AG_ROW0,
     AG_ROWS,
     FOCUS_FIXED,
     FOCUS_LEAP,
@@ -198,7 +200,8 @@ def run_compiled(
     ]
     # dense tables: room for the table after its expansion; lazy ones: a pool of rows
     cap_dense = max([k for k, z in zip(cap_keys, lazy, strict=True) if not z] or [0])
-    stored = [len(ag.learner.table.rows) if z else 0 for ag, z in zip(agents, lazy, strict=True)]
+    chains = [_lazy_chain(ag) if z else [] for ag, z in zip(agents, lazy, strict=True)]
+    stored = [sum(len(rows) for _, rows in c) for c in chains]
     cap = max(max_steps, greedy_cap or 0)
     pool = _pool_size(max(stored) + cap + 3) if any(lazy) else 0
     cap_entries = max(cap_dense, pool) * na
@@ -228,11 +231,6 @@ def run_compiled(
         learner: Any = ag.learner
         table = learner.table
         if lazy[i]:
-            keys = list(table.rows)  # in the order the rows were created
-            rowkey[i, 0, : len(keys)] = keys
-            # an expanding focus starts on the single-agent map: the key is the own state, its
-            # canonical key (asf.engine.compiled._row)
-            rowkey[i, 2, : len(keys)] = keys
             comps = (
                 focus_components(ag.focus) if type(ag.focus) in (OneLeapFocus, RegionFocus) else ()
             )
@@ -241,10 +239,25 @@ def run_compiled(
                 ckp[i, j] = stride
                 stride *= sizes[j]
             ckp[i, n] = stride
-            if keys:
-                q[i, : len(keys) * na] = np.array(list(table.rows.values())).ravel()
-            ag_state[i, AG_ROWS] = len(keys)
-            row_of.append({k: r for r, k in enumerate(keys)})
+            # every table of the chain, oldest first, rows in the order they were created; the
+            # canonical key of a row (asf.engine.compiled._row) from its table's map
+            r = 0
+            for t, (fmap, rows) in enumerate(chains[i]):
+                if t == len(chains[i]) - 1:
+                    ag_state[i, AG_ROW0] = r
+                keys = list(rows)
+                if not keys:
+                    continue
+                rowkey[i, 0, r : r + len(keys)] = keys
+                rowkey[i, 1, r : r + len(keys)] = t
+                rowkey[i, 2, r : r + len(keys)] = [
+                    _canonical(fmap, k, ckp[i], sizes[i]) if comps else k for k in keys
+                ]
+                q[i, r * na : (r + len(keys)) * na] = np.array(list(rows.values())).ravel()
+                r += len(keys)
+            ag_state[i, AG_ROWS] = r
+            ag_state[i, AG_LSTAGE] = len(chains[i]) - 1
+            row_of.append({k: int(x) for x, k in enumerate(rowkey[i, 0, :r].tolist())})
         else:
             q[i, : table.n_keys * na] = table.to_numpy().ravel()
             row_of.append(None)
@@ -258,7 +271,11 @@ def run_compiled(
         ag_state[i, AG_CAN_EXPAND] = m1 is not None or (region[i] and not ag.focus.exhausted)
         ag_state[i, 7] = m0.n_keys
         ag_state[i, AG_FOCUS] = (
-            FOCUS_REGION if region[i] else FOCUS_LEAP if m1 is not None else FOCUS_FIXED
+            FOCUS_REGION
+            if region[i]
+            else FOCUS_LEAP
+            if type(ag.focus) is OneLeapFocus
+            else FOCUS_FIXED
         )
     hkey, hrow = _hash(rowkey, ag_state, lflags)
     t_cap = max(
@@ -413,9 +430,11 @@ def _region_arrays(agents: Sequence[Agent], region: list[bool], sizes: Sequence[
     nbn = np.zeros((n, s_max), dtype=np.int64)
     unloc = np.zeros(n, dtype=np.int64)
     for i, (ag, z) in enumerate(zip(agents, region, strict=True)):
+        focus = ag.focus
+        if type(focus) is OneLeapFocus:  # which states see the others (lazy rows' canonical keys)
+            seen[i, : sizes[i]] = [bool(c) for c in focus.map.seen]
         if not z:
             continue
-        focus = ag.focus
         comp[i, list(focus.components)] = 1
         seen[i, : sizes[i]] = [bool(c) for c in focus.map.seen]
         for s, row in enumerate(nb_rows[i]):
@@ -449,6 +468,29 @@ def _per_state_arrays(
     )  # fmt: skip
 
 
+def _lazy_chain(ag: Agent) -> list[tuple[FocusMap, Any]]:
+    """A lazy table and the tables it reads untouched rows from, oldest first, each with the
+    focus map of its keys (the caller has checked that every refinement is a
+    :class:`MapRefinement`: ``asf.engine.compiled_reason``)."""
+    focus: Any = ag.focus
+    rows: Any = ag.learner.table.rows
+    out = [(focus.map, rows)]
+    while rows._parent_rows is not None:
+        refinement = rows._parent.__self__
+        rows = rows._parent_rows
+        out.append((refinement.old, rows))
+    out.reverse()
+    return out
+
+
+def _canonical(fmap: FocusMap, key: int, ckp: npt.NDArray[np.int64], n_own: int) -> int:
+    """The canonical key of ``key`` of ``fmap`` (as ``asf.engine.compiled._row`` forms it)."""
+    own, values = fmap.decode(key)
+    if not fmap.seen[own]:
+        return int(own)
+    return int(n_own + own * ckp[-1] + sum(v * int(ckp[j]) for j, v in values.items()))
+
+
 def focus_components(focus: Any) -> tuple[int, ...]:
     """The components an expanding focus adds (a region focus's, or every other one)."""
     if type(focus) is RegionFocus:
@@ -456,9 +498,8 @@ def focus_components(focus: Any) -> tuple[int, ...]:
     return tuple(focus.others())
 
 
-def _fill_rows(table: Any, keys: list[int], values: list[list[float]]) -> None:
+def _fill_rows(rows: Any, keys: list[int], values: list[list[float]]) -> None:
     """Put a lazy table's rows back, in the order they were created (a dict keeps it)."""
-    rows = table.rows
     rows.clear()
     rows.update(zip(keys, values, strict=True))
 
@@ -560,7 +601,11 @@ def _write_back(
 ) -> RunResult:
     from asf.engine._perstate import ps_reason, ps_state
 
-    chains: list[list[Any]] = [[ag.learner.table] for ag in agents]  # lazy tables, oldest first
+    # each lazy table's rows and its chain's, oldest first (the chain loaded into the pool)
+    chains: list[list[Any]] = [
+        [rows for _, rows in _lazy_chain(ag)] if z else []
+        for ag, z in zip(agents, lazy, strict=True)
+    ]
     n_tracks = ps[9].shape[0]
     ps_named = dict(zip(PS_NAMES, ps, strict=False))
     # expansions: the Python foci expand as they did in the kernel, and give their accounts
@@ -586,7 +631,7 @@ def _write_back(
         assert refinement is not None and refinement.n_keys_after == after
         if lazy[i]:  # a new lazy table over the old one (filled below); a dense one is rebuilt
             ag.learner.refine(refinement)
-            chains[i].append(ag.learner.table)
+            chains[i].append(ag.learner.table.rows)
         ag.expansions.append(
             ExpansionEvent(i, trial, step, agent_step, before, after, refinement.describe(), reason)
         )

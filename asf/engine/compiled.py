@@ -302,10 +302,7 @@ def _row(
     if focus != FOCUS_FIXED:
         own = joint[i]
         n = joint.shape[0]
-        if focus == FOCUS_LEAP:
-            sees = ag[i, AG_STAGE] == 1
-        else:
-            sees = rg[2][i, own] != 0
+        sees = rg[2][i, own] != 0
         ck = own
         if sees:
             ck = rg[0][i] + own * ckp[i, n]
@@ -693,8 +690,9 @@ def _expand(
 
 
 # Region focus arrays ``rg``: (sizes (N,), comp (N, N): 1 where a component is added, seen (N, S):
-# 1 where a local state sees them, nb (N, S, K) and nbn (N, S): the neighbour table, mark (N, S):
-# scratch, unloc (N,): 1 if a verdict without states expands every state).
+# 1 where a local state sees them (one-leap foci too), nb (N, S, K) and nbn (N, S): the
+# neighbour table, mark (N, S): scratch, unloc (N,): 1 if a verdict without states expands every
+# state).
 
 
 @_jit
@@ -930,6 +928,8 @@ def _on_verdict(
         _region_commit(q, qtmp, i, na, ag, nkeys_next, off, strides, rg, lazy)
     else:
         _expand(q, qtmp, i, na, ag, lflags, nkeys_next, parents)
+        for s in range(rg[0][i]):  # every state sees the others now
+            rg[2][i, s] = 1
     if lazy:
         _lazy_stage(i, ag, hkey)
     _clear_traces(ag, tr_eid, tr_pos, i)

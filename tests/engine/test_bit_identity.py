@@ -251,26 +251,28 @@ def test_lazy_pool_grows() -> None:
     assert_same_agents(ag_py, ag_c)
 
 
-def test_lazy_continued_runs() -> None:
-    """Lazy agents carried over: rows created in one run are found again in the next; after an
-    expansion (a lazy table over an older one) the next run takes the Python path."""
+@pytest.mark.parametrize("method", ["asf", "region", "asf-oscillation"])
+def test_lazy_continued_runs(method: str) -> None:
+    """Lazy agents carried over: rows created in one run are found again in the next, and after
+    expansions the chain of older tables a lazy table reads its untouched rows from is loaded
+    too (the compiled engine runs every call)."""
     env_py, env_c = world("b"), world("b")
-    ag_py, ag_c = (
-        make_agents(env_py, "asf", storage="lazy"),
-        make_agents(env_c, "asf", storage="lazy"),
-    )
+    ag_py = make_agents(env_py, method, storage="lazy")
+    ag_c = make_agents(env_c, method, storage="lazy")
     rng_py, rng_c = np.random.default_rng(1), np.random.default_rng(1)
-    expanded = False
     for n_trials in (5, 10, 15, 20, 25):
         a = run_trials(env_py, ag_py, n_trials, rng_py, greedy_cap=60)
-        if compiled_reason(env_c, ag_c) is None:
-            b = run_trials_compiled(env_c, ag_c, n_trials, rng_c, greedy_cap=60)
-        else:
-            expanded = True
-            b = run_trials(env_c, ag_c, n_trials, rng_c, greedy_cap=60)
+        assert compiled_reason(env_c, ag_c) is None
+        b = run_trials_compiled(env_c, ag_c, n_trials, rng_c, greedy_cap=60)
         assert_same_result(a, b)
         assert_same_agents(ag_py, ag_c)
-    assert expanded
+    chains = [len(_row_order(ag.learner.table)) for ag in ag_c]
+    assert max(chains) >= 2  # it did run on top of older tables
+    # and back: the Python path continues what the compiled one left
+    a = run_trials(env_py, ag_py, 10, rng_py)
+    b = run_trials(env_c, ag_c, 10, rng_c)
+    assert_same_result(a, b)
+    assert_same_agents(ag_py, ag_c)
 
 
 @pytest.mark.parametrize("name", ["b", "c"])

@@ -12,6 +12,7 @@ import asf.engine
 from asf.engine import NUMBA_MISSING, NotCompilable, compiled_reason, run_trials_compiled
 from asf.envs import GridWorld, world
 from asf.experiments import make_agents
+from asf.qtable import Refinement
 from asf.stats import Verdict
 from asf.strategies import OneLeapFocus
 
@@ -65,22 +66,26 @@ def test_reason_other_parts() -> None:
 
 
 @pytest.mark.usefixtures("numba_present")
-def test_reason_names_a_refined_lazy_table() -> None:
-    """A lazy table refined before the run reads an older table for its untouched rows."""
+def test_reason_names_a_lazy_chain_of_other_refinements() -> None:
+    """A lazy table refined by a focus map's refinement compiles; by any other refinement it
+    does not (its parents cannot be read from focus maps)."""
     env = world("b")
     agents = make_agents(env, "asf", storage="lazy")
-    learner = agents[1].learner
     refinement = agents[1].focus.expand(Verdict(None, 0, "a test"))
     assert refinement is not None
-    learner.refine(refinement)
-    reason = compiled_reason(env, agents)
-    assert reason is not None and reason.startswith("agent 1's lazy table was refined before")
-    # the same agent on dense storage compiles
-    agents = make_agents(env, "asf")
-    dense = agents[1].focus.expand(Verdict(None, 0, "a test"))
-    assert dense is not None
-    agents[1].learner.refine(dense)
+    agents[1].learner.refine(refinement)
     assert compiled_reason(env, agents) is None
+
+    class Halves(Refinement):
+        n_keys_before, n_keys_after = 25, 25
+
+        def parent(self, key: int) -> int:
+            return key
+
+    agents = make_agents(env, "asf", storage="lazy")
+    agents[1].learner.refine(Halves())
+    reason = compiled_reason(env, agents)
+    assert reason is not None and reason.startswith("agent 1's lazy table reads untouched rows")
 
 
 @pytest.mark.usefixtures("numba_present")
