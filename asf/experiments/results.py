@@ -36,6 +36,7 @@ import reprlib
 import secrets
 import stat
 from collections.abc import Iterable, Mapping, Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,8 @@ FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 #: Columns of a recorded detector signal (``runs[].signals[agent]``), in order.
 SIGNAL_COLUMNS = ("agent_step", "trial", "segment", "index", "mean", "diff", "fired")
+#: The format's JSON Schema, a file of the ``asf.experiments`` package (:func:`results_schema`).
+_SCHEMA_FILE = "results.schema.json"
 
 
 #: Largest results file :func:`read_results` reads, in bytes (512 MiB; asf's own files of 25
@@ -827,6 +830,25 @@ def read_results(path: str | os.PathLike[str]) -> Results:
         return Results.from_dict(loads_strict(text))
     except ResultsFormatError as exc:
         raise ResultsFormatError(f"{path}: {exc}") from None
+
+
+def results_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a results file, from the package's
+    ``results.schema.json``.
+
+    It states what :func:`validate_results` accepts as far as JSON Schema can: not the lengths
+    that must match across fields, comparisons between fields, nor the layout's meaning (its
+    ``description`` lists them; ``docs/results-format.md`` too). For other languages' validators.
+
+    Examples
+    --------
+    >>> schema = results_schema()
+    >>> schema["$schema"], schema["properties"]["format"]
+    ('https://json-schema.org/draft/2020-12/schema', {'const': 'asf-results'})
+    """
+    text = resources.files("asf.experiments").joinpath(_SCHEMA_FILE).read_text(encoding="utf-8")
+    schema: dict[str, Any] = json.loads(text)
+    return schema
 
 
 def signal_columns(rows: Iterable[Sequence[Any]]) -> dict[str, list[Any]]:
