@@ -1,4 +1,5 @@
-"""The ``asf`` command line: ``asf run``, ``compare``, ``reproduce``, ``methods``, ``export``.
+"""The ``asf`` command line: ``asf run``, ``compare``, ``reproduce``, ``methods``, ``export``,
+``replay``.
 
 A method's parameters become options ``--name`` (underscores as hyphens) with their types,
 defaults and help taken from the components' own declarations (:mod:`asf.components`), so a
@@ -468,7 +469,7 @@ def _parser(
     sub = p.add_subparsers(
         dest="command",
         required=True,
-        metavar="{run,compare,reproduce,sweep,report,methods,export}",
+        metavar="{run,compare,reproduce,sweep,report,methods,export,replay}",
     )
     note = (
         "A method's own parameters are listed with --method NAME --help; asf methods lists "
@@ -578,6 +579,8 @@ def _parser(
     )
     exp.add_argument("path", metavar="PATH", help="a results file or a folder of them")
     exp.add_argument("--csv", metavar="FILE", required=True, help="the CSV file to write")
+
+    _add_replay_parser(sub)
 
     if command == "reproduce":
         _add_param_options(rep, methods, "parameters of single, full and asf", lenient=lenient)
@@ -1298,6 +1301,126 @@ def _cmd_report(args: argparse.Namespace) -> int:
         raise UsageError(_one_line(exc)) from None
 
 
+def _add_replay_parser(sub: Any) -> None:
+    rp = sub.add_parser(
+        "replay",
+        help="a greedy trial of a run's trained agents as an animated GIF (and a still strip)",
+        description="Play one greedy trial (ε = 0, learning off) of run R's agents and draw it "
+        "as an animation: the grid, the obstacles, each agent's goal in its colour, its trail so "
+        "far, a red ring where agents collide. The agents are those asf run --save-agents saved "
+        "(DIR/agents/<method>-run<R>.npz), or else those run R of the results file's "
+        "configuration trains when run again with its seed. Grid worlds only. Needs matplotlib "
+        "(the plot extra); docs/replay.md.",
+    )
+    rp.add_argument("path", metavar="PATH", help="a results folder (what asf run writes) or file")
+    rp.add_argument(
+        "--run", type=_int_type("run", 0), default=0, metavar="R", help="the run (default: 0)"
+    )
+    rp.add_argument(
+        "--method",
+        metavar="NAME",
+        default=None,
+        help="the method whose results file to take, in a folder of several",
+    )
+    rp.add_argument(
+        "--seed",
+        type=_int_type("seed", 0),
+        default=0,
+        help="seed of the greedy trial's generator (its ties between greedy actions; default: 0)",
+    )
+    rp.add_argument(
+        "--out",
+        metavar="FILE",
+        default=None,
+        help="the animation, .gif or .mp4 (needs ffmpeg) (default: "
+        "replay-<env>-<method>-run<R>.gif in the current folder)",
+    )
+    rp.add_argument(
+        "--fps", type=_int_type("fps", 1, 100), default=4, help="frames per second (default: 4)"
+    )
+    rp.add_argument(
+        "--strip",
+        metavar="PATH",
+        default=None,
+        help="also write a still strip of a few frames side by side (.png, .svg or .pdf)",
+    )
+    rp.add_argument(
+        "--strip-frames",
+        dest="strip_frames",
+        type=_int_type("strip-frames", 1, 50),
+        default=5,
+        metavar="K",
+        help="frames of the strip, evenly spread, the first and last included (default: 5)",
+    )
+    rp.add_argument(
+        "--greedy-cap",
+        dest="greedy_cap",
+        type=_int_type("greedy-cap", 1, 9_999),
+        default=None,
+        help="step cap of the trial (default: the results file's greedy cap)",
+    )
+    rp.add_argument(
+        "--rerun",
+        action="store_true",
+        help="run the run again from the results file even if its agents were saved",
+    )
+    rp.add_argument("-v", "--verbose", action="store_true", help="log what happens (stderr)")
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from asf.experiments import plots, replay
+
+    try:
+        plots.require_matplotlib()
+    except plots.PlotDependencyError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        if args.out is not None:
+            replay.check_output(args.out, "animation", "--out")
+        if args.strip is not None:
+            replay.check_output(args.strip, "strip", "--strip")
+    except ValueError as exc:
+        raise UsageError(_one_line(exc)) from None
+    try:
+        src = replay.replay_source(args.path, args.run, method=args.method, rerun=args.rerun)
+    except (ValueError, OSError) as exc:
+        raise UsageError(_one_line(exc)) from None
+    spec = src.spec
+    how = (
+        f"saved agents {src.agents_file}"
+        if src.agents_file is not None
+        else f"run again from {src.results_file.name} with its seed {src.record.seed}"
+    )
+    print(f"asf replay: {spec.env_name}, method {spec.method_name}, run {args.run} ({how})")
+    if not src.reproduced:
+        print(
+            "asf replay: warning: the run run again differs from the results file's record "
+            "(another asf or numpy?); the replay shows the agents of the run run again",
+            file=sys.stderr,
+        )
+    cap = args.greedy_cap if args.greedy_cap is not None else min(spec.greedy_cap, 9_999)
+    traj = replay.greedy_trajectory(src.env, src.agents, np.random.default_rng(args.seed), cap)
+    hits = "" if traj.n_collisions is None else f", {traj.n_collisions} collision(s)"
+    print(
+        f"greedy trial (seed {args.seed}, cap {cap}): {traj.steps} steps, "
+        f"{sum(traj.reached)}/{len(traj.reached)} agents at their goals{hits}"
+    )
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec.method_name)
+    out = Path(args.out or f"replay-{spec.env_name}-{safe}-run{args.run}.gif")
+    try:
+        written = [replay.draw_replay(src.env, traj, out, fps=args.fps)]
+        if args.strip is not None:
+            written.append(replay.draw_strip(src.env, traj, args.strip, args.strip_frames))
+    except ValueError as exc:
+        raise UsageError(_one_line(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+    print(f"wrote {', '.join(str(p) for p in written)} ({traj.steps + 1} frames)")
+    return 0
+
+
 class _Terminated(KeyboardInterrupt):
     """SIGTERM, turned into an exception so that every clean-up runs as for Ctrl-C."""
 
@@ -1364,6 +1487,8 @@ def _main(argv: Sequence[str] | None) -> int:
             return _cmd_sweep(args)
         if args.command == "report":
             return _cmd_report(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
         return _cmd_reproduce(args, methods, argv[1:])
     except UsageError as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)

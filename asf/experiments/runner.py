@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -23,6 +23,7 @@ from asf._validate import positive_int
 from asf.agent import Agent, ExpansionEvent
 from asf.envs.base import MultiAgentEnv
 from asf.rng import UniformStream
+from asf.strategies.base import JointState
 
 __all__ = ["CSVLogger", "Callback", "RunResult", "TrialRecord", "run_trials"]
 
@@ -334,8 +335,13 @@ def _trial(
     stream: UniformStream,
     cap: int,
     learn: bool,
+    on_step: Callable[[JointState, Sequence[float], Sequence[int]], None] | None = None,
 ) -> TrialRecord:
+    """One trial; ``on_step(joint, rewards, active)``, if given, sees every step's outcome and
+    the agents that acted in it (a replay records the trial through it)."""
     joint = env.reset(rng)
+    if on_step is not None:
+        on_step(joint, (), ())
     actions = [ag.start_trial(trial, joint, stream, learn) for ag in agents]
     n = len(agents)
     active = list(range(n))
@@ -344,6 +350,8 @@ def _trial(
     steps = 0
     while steps < cap:
         joint, rewards, arrived = env.step(actions)
+        if on_step is not None:
+            on_step(joint, rewards, active)
         steps += 1
         still = []
         finished = env.finished
