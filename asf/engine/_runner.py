@@ -231,9 +231,7 @@ def run_compiled(
         learner: Any = ag.learner
         table = learner.table
         if lazy[i]:
-            comps = (
-                focus_components(ag.focus) if type(ag.focus) in (OneLeapFocus, RegionFocus) else ()
-            )
+            comps = _added_components(ag.focus)
             stride = 1
             for j in reversed(comps):
                 ckp[i, j] = stride
@@ -491,11 +489,14 @@ def _canonical(fmap: FocusMap, key: int, ckp: npt.NDArray[np.int64], n_own: int)
     return int(n_own + own * ckp[-1] + sum(v * int(ckp[j]) for j, v in values.items()))
 
 
-def focus_components(focus: Any) -> tuple[int, ...]:
-    """The components an expanding focus adds (a region focus's, or every other one)."""
+def _added_components(focus: Any) -> tuple[int, ...]:
+    """The components an expanding focus adds: a region focus's, every other one for a one-leap
+    focus, none for a focus that never expands."""
     if type(focus) is RegionFocus:
         return tuple(focus.components)
-    return tuple(focus.others())
+    if type(focus) is OneLeapFocus:
+        return tuple(focus.others())
+    return ()
 
 
 def _fill_rows(rows: Any, keys: list[int], values: list[list[float]]) -> None:

@@ -208,14 +208,14 @@ def _format_of(path: str | os.PathLike[str]) -> str:
     return suffix
 
 
-def _write(fig: Any, path: Path, fmt: str) -> Path:
+def _write(fig: Any, path: Path, fmt: str, dpi: int = DPI) -> Path:
     """Save ``fig`` as ``fmt`` to ``path`` through a temporary file in the same folder."""
     import matplotlib
 
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         with matplotlib.rc_context({"svg.hashsalt": "asf"}):
-            fig.savefig(tmp, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
+            fig.savefig(tmp, format=fmt, dpi=dpi, metadata=_METADATA[fmt])
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

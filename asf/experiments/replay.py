@@ -30,6 +30,7 @@ from asf.agent import Agent
 from asf.envs.base import MultiAgentEnv
 from asf.envs.gridworld import GridWorld
 from asf.experiments.parallel import RunSpec, prepare
+from asf.experiments.plots import FORMATS, _write, require_matplotlib
 from asf.experiments.results import Results, RunRecord, read_results
 from asf.experiments.runner import RunResult, _trial, run_trials
 from asf.experiments.saved_agents import agents_file_name
@@ -510,12 +511,6 @@ def _temporary(path: Path) -> Path:
     return path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
 
 
-def _require_matplotlib() -> None:
-    from asf.experiments.plots import require_matplotlib
-
-    require_matplotlib()
-
-
 def draw_replay(
     env: MultiAgentEnv,
     trajectory: Trajectory,
@@ -542,7 +537,7 @@ def draw_replay(
     suffix = path.suffix.lower()
     if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= 100:
         raise ReplayError(f"fps must be an integer from 1 to 100, got {fps!r}")
-    _require_matplotlib()
+    require_matplotlib()
     from matplotlib import animation
 
     writer: Any
@@ -621,23 +616,16 @@ def draw_strip(
                 f"strip frames must be 1 to 50 step numbers from 0 to {trajectory.steps}, "
                 f"got {which!r}"
             )
-    _require_matplotlib()
+    require_matplotlib()
     fig = _figure(grid, len(which))
     axes = fig.subplots(1, len(which), squeeze=False)[0]
     for ax, k in zip(axes, which, strict=True):
         _Board(ax, grid, trajectory).show(k)
-    tmp = _temporary(path)
-    try:
-        fig.savefig(tmp, format=suffix[1:], dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return _write(fig, path, suffix[1:], dpi)
 
 
 #: File suffixes :func:`draw_strip` writes.
-STRIP_SUFFIXES = (".png", ".svg", ".pdf")
+STRIP_SUFFIXES = tuple(f".{f}" for f in FORMATS)
 
 
 def check_output(path: str | os.PathLike[str], kind: str = "animation", name: str = "") -> Path:
@@ -664,7 +652,7 @@ def check_output(path: str | os.PathLike[str], kind: str = "animation", name: st
     if not p.parent.is_dir():
         raise ReplayError(f"{what}: folder {str(p.parent)!r} does not exist")
     if suffix == ".mp4":
-        _require_matplotlib()
+        require_matplotlib()
         from matplotlib import animation
 
         if not animation.writers.is_available("ffmpeg"):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import attrs
 import numpy as np
 import pytest
 
@@ -44,16 +45,8 @@ CASES = [
 PYTHON_ONLY = ("agentwise", "region-agentwise", "asf-contract", "cq")
 SEEDS = (0, 1, 2)
 
-FIELDS = (
-    "steps_per_trial",
-    "expansions",
-    "q_entries",
-    "greedy_steps",
-    "returns_per_trial",
-    "reached_per_trial",
-    "collisions_per_trial",
-    "greedy",
-)
+#: Every field of a run's result, compared one by one (the failing one is named).
+FIELDS = tuple(f.name for f in attrs.fields(RunResult))
 
 
 def assert_same_result(a: RunResult, b: RunResult) -> None:
