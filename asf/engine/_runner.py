@@ -661,7 +661,7 @@ def _write_back(
             key = r if keys is None else keys[r]
             action = int(tr_act[i, t])
             eid = key * na + action if accumulating else key
-            traces[eid] = [rows[key], action, float(tr_e[i, t]), key]
+            traces[eid] = [rows[key], action, float(tr_e[i, t]), key, None]
         learner._trial_step[0] = int(ag_state[i, 4])
         if ps_dets[i] is not None:  # the kernel's own values: no checks (as for DeltaQDetector)
             st = ps_state(ps_dets[i], i, n_tracks, ps_named)

@@ -27,7 +27,7 @@ from asf.stats import UpdateStats
 
 __all__ = ["QLambda"]
 
-_Trace = list[Any]  # [row, action, eligibility, key] (+ own local state when recording states)
+_Trace = list[Any]  # [row, action, eligibility, key, own local state (None until recorded)]
 _new_stats = tuple.__new__
 
 
@@ -276,77 +276,26 @@ class QLambda(TabularLearner):
             delta = reward + self.gamma * max(rows[next_key]) - row[action]  # type: ignore[index]
         traces = self._traces
         if self.trace == "replacing":
-            traces[key] = [row, action, 1.0, key]
+            traces[key] = [row, action, 1.0, key, None]
         else:
             eid = key * self.n_actions + action
             rec = traces.get(eid)
             if rec is None:
-                traces[eid] = [row, action, 1.0, key]
+                traces[eid] = [row, action, 1.0, key, None]
             else:
                 rec[2] += 1.0
         ad = self.alpha * delta
-        cut = terminal or (self.watkins and not next_greedy)
-        total = 0.0
-        changed = 0
-        by_state: dict[int, tuple[float, int]] | None = None
-        if self.record_by_state:
-            total, changed, by_state = self._apply_recording_states(ad, cut)
-        elif cut:
-            # The traces end here: no decay to compute, nothing to keep.
-            for r, a, e, _k in traces.values():
-                old = r[a]
-                new = old + ad * e
-                r[a] = new
-                if new != old:
-                    total += new - old if new > old else old - new
-                    changed += 1
-            traces.clear()
-        else:
-            decay = self.gamma * self.lam
-            cutoff = self.trace_cutoff
-            dead = None
-            for eid, rec in traces.items():
-                r, a, e, _k = rec
-                old = r[a]
-                new = old + ad * e
-                r[a] = new
-                if new != old:
-                    total += new - old if new > old else old - new
-                    changed += 1
-                e *= decay
-                if e <= cutoff:
-                    if dead is None:
-                        dead = [eid]
-                    else:
-                        dead.append(eid)
-                else:
-                    rec[2] = e
-            if dead is not None:
-                for eid in dead:
-                    del traces[eid]
-        counter = self._trial_step
-        counter[0] += 1
-        # tuple.__new__ skips the NamedTuple's Python-level __new__ (~0.2 us per step).
-        return _new_stats(
-            UpdateStats, (total, changed, by_state, delta, key, action, reward, counter[0])
-        )
-
-    def _apply_recording_states(
-        self, ad: float, cut: bool
-    ) -> tuple[float, int, dict[int, tuple[float, int]]]:
-        """The trace loop of :meth:`update` that also sums the changes per own local state."""
-        traces = self._traces
-        state_of_key = self.state_of_key
-        decay = 0.0 if cut else self.gamma * self.lam
+        # The traces end here (terminal, or Watkins's cut after an exploratory action): every
+        # pair still gets its share of this update, then the trace set is emptied.
+        keep = not (terminal or (self.watkins and not next_greedy))
+        decay = self.gamma * self.lam
         cutoff = self.trace_cutoff
+        by_state: dict[int, tuple[float, int]] | None = {} if self.record_by_state else None
         total = 0.0
         changed = 0
-        by_state: dict[int, tuple[float, int]] = {}
-        dead = []
+        dead = None
         for eid, rec in traces.items():
-            if len(rec) == 4:  # the own local state of a trace's key, looked up once
-                rec.append(state_of_key(rec[3]))  # type: ignore[operator]
-            r, a, e, _k, s = rec
+            r, a, e, _k, _s = rec
             old = r[a]
             new = old + ad * e
             r[a] = new
@@ -354,16 +303,37 @@ class QLambda(TabularLearner):
                 d = new - old if new > old else old - new
                 total += d
                 changed += 1
-                prev = by_state.get(s)
-                by_state[s] = (d, 1) if prev is None else (prev[0] + d, prev[1] + 1)
-            e *= decay
-            if e <= cutoff:
-                dead.append(eid)
-            else:
-                rec[2] = e
-        if cut:
+                if by_state is not None:
+                    self._record_state(by_state, rec, d)
+            if keep:
+                e *= decay
+                if e > cutoff:
+                    rec[2] = e
+                elif dead is None:
+                    dead = [eid]
+                else:
+                    dead.append(eid)
+        if not keep:
             traces.clear()
-        else:
+        elif dead is not None:
             for eid in dead:
                 del traces[eid]
-        return total, changed, by_state
+        counter = self._trial_step
+        counter[0] += 1
+        # tuple.__new__ skips the NamedTuple's Python-level __new__ (~0.2 us per step).
+        return _new_stats(
+            UpdateStats, (total, changed, by_state, delta, key, action, reward, counter[0])
+        )
+
+    def _record_state(self, sums: dict[int, tuple[float, int]], trace: _Trace, d: float) -> None:
+        """Per-state recording, an observer of :meth:`update`'s one trace loop.
+
+        Called for each entry the update changed, by ``d`` (its absolute change), in the loop's
+        order; adds it to ``sums[s]`` for the own local state ``s`` of the trace's key (looked up
+        once per trace, then kept in the trace).
+        """
+        s = trace[4]
+        if s is None:
+            s = trace[4] = self.state_of_key(trace[3])  # type: ignore[operator]
+        prev = sums.get(s)
+        sums[s] = (d, 1) if prev is None else (prev[0] + d, prev[1] + 1)

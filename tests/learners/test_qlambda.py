@@ -201,6 +201,58 @@ def test_update_stats_equal_a_brute_force_diff(
             q.start_trial()
 
 
+def _trace_view(q: QLambda) -> list[tuple[int, int, int, float]]:
+    """The trace set as (id, key, action, eligibility), in its order (not the rows it points to)."""
+    return [(eid, rec[3], rec[1], rec[2]) for eid, rec in q._traces.items()]
+
+
+@settings(max_examples=100)
+@given(
+    mode=modes,
+    rate=rates,
+    seq=hyp.transition_sequences(N_KEYS, N_ACTIONS, min_size=5, max_size=80, terminal_weight=1),
+    n_states=st.integers(1, N_KEYS),
+    data=st.data(),
+)
+def test_recording_by_state_only_observes_the_update(
+    mode: dict[str, object],
+    rate: dict[str, float],
+    seq: list[hyp.Transition],
+    n_states: int,
+    data: st.DataObject,
+) -> None:
+    """One update path: per-state recording changes no value, trace or statistic, and its
+    per-state sums add up to the global ones."""
+    init = _initial(data)
+    plain = _learner(init, **mode, **rate)
+    calls: list[int] = []
+
+    def state_of_key(k: int) -> int:
+        calls.append(k)
+        return k % n_states
+
+    rec = _learner(init, **mode, **rate, record_by_state=True, state_of_key=state_of_key)
+    plain.start_trial()
+    rec.start_trial()
+    for t in seq:
+        a, b = plain.update(*t), rec.update(*t)
+        assert a.by_state is None and b.by_state is not None
+        assert a._replace(by_state=None) == b._replace(by_state=None)  # floats bit for bit
+        assert _values(plain).tobytes() == _values(rec).tobytes()
+        assert _trace_view(plain) == _trace_view(rec)
+        assert sum(n for _, n in b.by_state.values()) == b.n_changed
+        assert all(n > 0 for _, n in b.by_state.values())
+        assert math.isclose(
+            sum(d for d, _ in b.by_state.values()), b.abs_change, rel_tol=1e-12, abs_tol=0.0
+        )
+        assert set(b.by_state) <= {k % n_states for k in range(N_KEYS)}
+        if t.terminal:
+            plain.start_trial()
+            rec.start_trial()
+    # a trace's state is looked up once, when its first change is recorded
+    assert len(calls) <= len(seq)
+
+
 def test_update_stats_without_by_state() -> None:
     q = QLambda(4, 2, alpha=0.5, gamma=0.9, lam=0.0)
     stats = q.update(0, 1, 1.0, 1, 0, True, False)
@@ -282,6 +334,22 @@ def test_trace_bound_is_reached_and_exact() -> None:
         # a single visit decays as (γλ)^i: it survives while (γλ)^i > c
         assert max(lengths) == math.ceil(hyp.log_ratio(cutoff, g)) - 1
         assert max(lengths) <= trace_bound(gamma, lam, cutoff, trace)
+
+
+def test_two_traces_that_fall_below_the_cutoff_in_one_step_both_go() -> None:
+    """Worked by hand: accumulating traces, γλ = 0.5, cut-off 0.3.
+
+    Pair X = (0, 0) is visited at steps 1 and 2, Y = (1, 0) at step 3, Z = (2, 0) at step 4.
+    After each step's decay: X 0.5, 0.75, 0.375, 0.1875; Y 0.5, 0.25; Z 0.5. At step 4 both X
+    (0.1875) and Y (0.25) reach the cut-off: only Z is left, and step 5 no longer moves X or Y.
+    """
+    q = QLambda(6, 2, alpha=0.5, gamma=1.0, lam=0.5, trace="accumulating", trace_cutoff=0.3)
+    for key, nxt in [(0, 0), (0, 1), (1, 2), (2, 3)]:
+        q.update(key, 0, 0.0, nxt, 0, True, False)  # zero TD errors: the values stay 0
+    assert _trace_view(q) == [(2 * 2 + 0, 2, 0, 0.5)]
+    q.update(3, 1, 1.0, 4, 0, True, False)
+    assert [row[0] for row in q.table.rows[:3]] == [0.0, 0.0, 0.5 * 1.0 * 0.5]
+    assert q.values(3) == [0.0, 0.5]
 
 
 def test_watkins_cut_and_naive_traces() -> None:
