@@ -9,6 +9,7 @@ import pytest
 
 from asf import cli
 from asf.experiments.parallel import available_cpus
+from tests import extras
 
 
 def _refused(
@@ -61,6 +62,7 @@ def test_a_plan_beyond_the_budget(capsys: pytest.CaptureFixture[str]) -> None:
     _refused(["run", "--world", "b", "--method", "asf", "--budget", "1"], capsys, "--budget 1")
 
 
+@extras.needs("matplotlib")
 def test_the_budget_counts_every_configuration(capsys: pytest.CaptureFixture[str]) -> None:
     # 9 configurations × 25 runs × (100 × 1000 + 100) = 22,522,500 joint steps, and the same
     # runs to 300 trials: 9 × 25 × (300 × 1000 + 100) = 67,522,500 more

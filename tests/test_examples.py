@@ -12,6 +12,7 @@ from asf.cli import main
 from asf.envs import paper_world
 from asf.experiments import get_method, make_agents, read_results, run_trials
 from asf.testing import check_focus_strategy
+from tests import extras
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -81,6 +82,7 @@ def test_cli_run_is_the_same_with_one_and_two_workers(tmp_path: Path) -> None:
     assert res.params["radius"] == 1
 
 
+@extras.needs("matplotlib")
 def test_cli_compare_with_the_builtins_writes_table_and_figure(tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     argv = ["compare", "--world", "b", "--methods", "asf", PATH, "--runs", "3", "--trials", "30"]

@@ -21,8 +21,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-pytest.importorskip("pandas")
-pytest.importorskip("matplotlib")
+from tests import extras
+
+extras.need("pandas")
+extras.need("matplotlib")
 
 import matplotlib
 

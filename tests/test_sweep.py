@@ -24,8 +24,9 @@ from asf.experiments.sweep import (
 )
 from asf.experiments.sweep_run import run_sweep
 from asf.experiments.tidy import RUN_COLUMNS, TRIAL_COLUMNS, load, runs_table
+from tests import extras
 
-pd = pytest.importorskip("pandas")
+pd = extras.need("pandas")
 
 
 def small(**extra: Any) -> dict[str, Any]:

@@ -1,12 +1,11 @@
 """The compiled engine gives bit-identical runs to the Python path, and says when it cannot run.
 
-Without numba these tests skip, unless ``ASF_REQUIRE_NUMBA=1`` (CI with the ``fast`` extra),
-where a missing numba is a failure.
+Without numba these tests skip, unless ``ASF_REQUIRE_EXTRAS=1`` (CI, which installs the ``fast``
+extra), where a missing numba is a failure.
 """
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import attrs
@@ -21,11 +20,9 @@ from asf.envs import GridWorld, world
 from asf.experiments import Component, Method, make_agents, run_trials
 from asf.experiments.runner import RunResult
 from asf.strategies import SingleAgentFocus
+from tests import extras
 
-if os.environ.get("ASF_REQUIRE_NUMBA") == "1":
-    import numba  # noqa: F401  (a missing numba fails here, it does not skip)
-else:
-    pytest.importorskip("numba")
+extras.need("numba")
 
 WORLDS = ("a", "b", "c", "passage-7x7")
 CASES = [

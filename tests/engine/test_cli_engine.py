@@ -4,18 +4,15 @@ part has no compiled counterpart, and the Python path for it under ``auto``."""
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import pytest
 
 from asf import cli
 from asf.experiments import RunSpec, run_one
+from tests import extras
 
-if os.environ.get("ASF_REQUIRE_NUMBA") == "1":
-    import numba  # noqa: F401  (a missing numba fails here, it does not skip)
-else:
-    pytest.importorskip("numba")
+extras.need("numba")
 
 RUNS = ["--runs", "3", "--trials", "30", "--workers", "1"]
 

@@ -7,14 +7,13 @@ decays, noise, updates without per-state statistics, updates that changed nothin
 observation the verdicts (fired states, their order in the reason, the count) and the whole
 state -- every float bit for bit, the tracks in the dictionary's insertion order -- must agree.
 
-Without numba these tests skip, unless ``ASF_REQUIRE_NUMBA=1`` (CI with the ``fast`` extra),
-where a missing numba is a failure.
+Without numba these tests skip, unless ``ASF_REQUIRE_EXTRAS=1`` (CI, which installs the ``fast``
+extra), where a missing numba is a failure.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -42,11 +41,9 @@ from asf.engine._perstate import (
     ps_state,
 )
 from asf.stats import UpdateStats, Verdict
+from tests import extras
 
-if os.environ.get("ASF_REQUIRE_NUMBA") == "1":
-    import numba  # noqa: F401  (a missing numba fails here, it does not skip)
-else:
-    pytest.importorskip("numba")
+extras.need("numba")
 
 Arrays = dict[str, npt.NDArray[Any]]
 NATIVE_NEUMAIER = sys.version_info >= (3, 12)

@@ -5,13 +5,12 @@ mixed with moves towards the goals, so that agents meet, queue in passages and a
 every step the positions, the rewards (bit for bit), the arrival and finish flags and the
 collision count must agree.
 
-Without numba these tests skip, unless ``ASF_REQUIRE_NUMBA=1`` (CI with the ``fast`` extra),
-where a missing numba is a failure.
+Without numba these tests skip, unless ``ASF_REQUIRE_EXTRAS=1`` (CI, which installs the ``fast``
+extra), where a missing numba is a failure.
 """
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -25,12 +24,9 @@ from hypothesis import strategies as st
 from asf.engine import _world
 from asf.engine._world import rule_arrays, step_rules
 from asf.envs import COLLISION_RULES, GridWorld, Layout, world
-from tests import hyp
+from tests import extras, hyp
 
-if os.environ.get("ASF_REQUIRE_NUMBA") == "1":
-    import numba  # noqa: F401  (a missing numba fails here, it does not skip)
-else:
-    pytest.importorskip("numba")
+extras.need("numba")
 
 #: Named worlds: the paper's, passages, 3 and 4 agents, the peer's (shared goal cells, thin
 #: walls, starts on goals).

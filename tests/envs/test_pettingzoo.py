@@ -10,6 +10,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+
+from tests import extras
+
+extras.need("gymnasium")
+extras.need("pettingzoo")
+
 from gymnasium.spaces import Box, Discrete, Space
 from hypothesis import given
 from hypothesis import strategies as st

@@ -13,6 +13,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+
+from tests import extras
+
+extras.need("gymnasium")
+extras.need("pettingzoo")
+
 from gymnasium.spaces import Box, Discrete
 from hypothesis import given, settings
 from pettingzoo import AECEnv  # type: ignore[import-untyped]

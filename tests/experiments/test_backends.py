@@ -36,6 +36,7 @@ from asf.experiments.backends import (
     execute,
     get_backend,
 )
+from tests import extras
 
 HERE = "tests.experiments.test_backends"
 
@@ -301,12 +302,7 @@ def test_process_backend_acts_on_an_interruption_whose_exception_python_dropped(
 @pytest.fixture(scope="module")
 def ray_backend() -> Iterator[RayBackend]:
     """One local Ray instance (2 CPUs) for every Ray test of the module."""
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        if os.environ.get("CI") == "true":
-            pytest.fail("CI installs the ray extra (.ci/run) but ray cannot be imported")
-        pytest.skip("ray is not installed (pip install 'asf-marl[ray]')")
+    extras.need("ray")
     backend = RayBackend(workers=2)
     backend.connect()
     try:

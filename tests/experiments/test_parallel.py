@@ -18,7 +18,6 @@ import asf
 from asf import DeltaQDetector, OneLeapFocus
 from asf.envs import GridWorld
 from asf.envs.base import MultiAgentEnv, StepResult
-from asf.envs.pettingzoo import GridWorldParallelEnv, ParallelEnvAdapter
 from asf.experiments import (
     Component,
     Method,
@@ -33,6 +32,7 @@ from asf.experiments import (
 )
 from asf.experiments.parallel import DENSE_LIMIT, make_results, prepare
 from asf.learners.qlambda import QLambda
+from tests import extras
 
 HERE = "tests.experiments.test_parallel"
 
@@ -107,10 +107,10 @@ def chain(n_agents: int = 2, size: int = 4) -> Chain:
     return Chain(n_agents, size)
 
 
-def parallel_grid(
-    layout: str = "0..a\n1..b", max_cycles: int | None = None
-) -> GridWorldParallelEnv:
-    """A factory returning a PettingZoo ParallelEnv."""
+def parallel_grid(layout: str = "0..a\n1..b", max_cycles: int | None = None) -> Any:
+    """A factory returning a PettingZoo ParallelEnv (a GridWorldParallelEnv)."""
+    from asf.envs.pettingzoo import GridWorldParallelEnv
+
     return GridWorldParallelEnv(layout, max_cycles=max_cycles)
 
 
@@ -292,7 +292,10 @@ def test_an_env_factory_returning_an_asf_environment() -> None:
     assert rec.greedy["returns"] == [-4.0, -4.0, -4.0]
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_an_env_factory_returning_a_pettingzoo_env_is_wrapped() -> None:
+    from asf.envs.pettingzoo import ParallelEnvAdapter
+
     env = make_env(f"{HERE}:parallel_grid", {"max_cycles": 12})
     assert isinstance(env, ParallelEnvAdapter) and env.n_agents == 2
     spec = RunSpec(
@@ -328,6 +331,7 @@ def test_env_factories_that_do_not_give_an_environment() -> None:
         prepare(RunSpec(env_factory=f"{HERE}:not_an_env"))
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_user_methods_and_pettingzoo_envs_are_the_same_in_worker_processes() -> None:
     specs = [
         RunSpec(world="b", method=f"{HERE}:mine", n_runs=3, n_trials=15, seed=4),

@@ -9,7 +9,9 @@ from typing import Any
 
 import pytest
 
-pytest.importorskip("matplotlib")
+from tests import extras
+
+extras.need("matplotlib")
 
 import matplotlib
 

@@ -29,9 +29,10 @@ from asf.experiments.replay import (
 )
 from asf.experiments.runner import _trial
 from asf.rng import UniformStream
+from tests import extras
 
-PIL = pytest.importorskip("PIL.Image")
-pytest.importorskip("matplotlib")
+PIL = extras.need("PIL.Image")
+extras.need("matplotlib")
 
 #: A seed whose run of 40 trials ends with a greedy trial that reaches both goals.
 RUN_ARGS = ["--world", "b", "--method", "asf", "--runs", "1", "--trials", "40", "--seed", "1"]

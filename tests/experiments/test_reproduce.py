@@ -12,6 +12,7 @@ from asf.experiments import RunSpec, load, read_results
 from asf.experiments import plots as plots_module
 from asf.experiments.plots import PlotDependencyError, figure1, require_matplotlib
 from asf.experiments.reproduce import reproduce_paper, reproduce_specs
+from tests import extras
 
 PNG = b"\x89PNG\r\n\x1a\n"
 OUTPUTS = sorted(
@@ -30,6 +31,7 @@ def _main(argv: list[str]) -> int:
         return int(exc.code or 0)
 
 
+@extras.needs("matplotlib")
 def test_reproduce_writes_every_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "docs" / "results"
     argv = ["reproduce", "--runs", "2", "--trials", "4", "--horizon", "8", "--workers", "1"]
@@ -71,6 +73,7 @@ def test_reproduce_writes_every_output(tmp_path: Path, capsys: pytest.CaptureFix
     assert len(load(out)) == 9 * 2 * 4 and len(load(out / "8-trials")) == 9 * 2 * 8
 
 
+@extras.needs("matplotlib")
 @pytest.mark.parametrize(
     ("trials", "horizon", "expected"),
     [(100, None, 300), (299, None, 300), (300, None, None), (400, None, None), (4, 0, None)],
@@ -101,6 +104,7 @@ def test_the_default_horizon_is_300_trials_unless_the_runs_are_that_long(
     assert [s.n_trials for s in specs[9:]] == ([expected] * 9 if expected else [])
 
 
+@extras.needs("matplotlib")
 @pytest.mark.parametrize("horizon", ["4", "3"])
 def test_a_horizon_not_beyond_the_trials_is_refused_before_any_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], horizon: str
@@ -117,6 +121,7 @@ def test_a_horizon_not_beyond_the_trials_is_refused_before_any_run(
     assert not out.exists()
 
 
+@extras.needs("matplotlib")
 def test_a_failed_reproduction_leaves_the_folder_as_it_was(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -137,6 +142,7 @@ def test_a_failed_reproduction_leaves_the_folder_as_it_was(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
 
 
+@extras.needs("matplotlib")
 def test_reproduce_needs_the_signals_of_figure1(tmp_path: Path) -> None:
     specs = [RunSpec(world=w, method="single", n_runs=1, n_trials=2) for w in "ab"]
     with pytest.raises(ValueError, match="figure 1 needs the signals"):
@@ -167,6 +173,7 @@ def test_figure1_refuses_results_without_signals(tmp_path: Path) -> None:
     assert not (tmp_path / "f.png").exists()
 
 
+@extras.needs("matplotlib")
 def test_ctrl_c_while_drawing_keeps_every_finished_result(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -192,6 +199,7 @@ def test_ctrl_c_while_drawing_keeps_every_finished_result(
     assert not list(tmp_path.glob(".out.*")), "temporary folder left behind"
 
 
+@extras.needs("matplotlib")
 def test_a_folder_with_results_is_refused_before_any_run_without_force(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -211,6 +219,7 @@ def test_a_folder_with_results_is_refused_before_any_run_without_force(
     assert [p.name for p in out.iterdir()] == ["summary.md"]
 
 
+@extras.needs("matplotlib")
 def test_force_replaces_the_folder_whole(tmp_path: Path) -> None:
     out = tmp_path / "results"
     out.mkdir()

@@ -57,20 +57,20 @@ def reader_accepts(doc: Any) -> bool:
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Results files of ``asf run`` (signals recorded, expansions, failed greedy trials) and
-    ``asf compare`` (three methods, successful greedy trials), on world b."""
+    """Results files of ``asf run`` on world b: signals recorded, expansions and failed greedy
+    trials, and three methods as ``asf compare`` runs them (successful greedy trials)."""
     base = tmp_path_factory.mktemp("written")
     run = base / "run"
     argv = ["run", "--world", "b", "--method", "asf", "--runs", "2", "--trials", "40"]
     argv += ["--w", "32", "--record-signals", "--workers", "1", "--out", str(run)]
     assert cli.main(argv) == 0
-    cmp = base / "cmp"
-    argv = ["compare", "--world", "b", "--methods", "asf", "single", "full", "--runs", "2"]
-    argv += ["--trials", "60", "--w", "32", "--workers", "1", "--out", str(cmp)]
-    assert cli.main(argv) == 0
     files = {"run": run / "results.json"}
-    for path in sorted(cmp.glob("results-*.json")):
-        files[path.stem] = path
+    for method in ("asf", "single", "full"):  # what asf compare runs, without its figures
+        out = base / method
+        argv = ["run", "--world", "b", "--method", method, "--runs", "2", "--trials", "60"]
+        argv += [*(["--w", "32"] if method == "asf" else []), "--workers", "1", "--out", str(out)]
+        assert cli.main(argv) == 0
+        files[f"results-{method}"] = out / "results.json"
     assert len(files) == 4
     return files
 

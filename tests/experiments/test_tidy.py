@@ -22,8 +22,9 @@ from asf.experiments.tidy import (
     load_csv,
     runs_table,
 )
+from tests import extras
 
-pd: Any = pytest.importorskip("pandas")
+pd: Any = extras.need("pandas")
 
 ROOT = Path(__file__).resolve().parents[2]
 # A format-version-1 file (two runs of docs/results/results-b-asf.json as version 1 wrote it).
