@@ -510,10 +510,13 @@ def _parser(
 
     cmp_ = sub.add_parser(
         "compare",
-        help="several methods on one environment: results-<method>.json, compare.png, compare.md",
+        help="several methods on one environment: results-<method>.json, compare.png, compare.md, "
+        "maps-<method>.png, policy-<method>.png",
         description="Run several methods on one environment with the same seeds and write "
         "results-<method>.json, a figure (compare.png) and a table with steps, returns, "
-        "expansions and Q entries side by side (compare.md) into DIR. Needs matplotlib. " + note,
+        "expansions and Q entries side by side (compare.md) into DIR; on a grid world also each "
+        "method's expansion maps (maps-<method>.png) and greedy policies (policy-<method>.png) "
+        "of one run. Needs matplotlib. " + note,
     )
     cmp_.add_argument("experiment", nargs="?", metavar="EXPERIMENT.toml", help="experiment file")
     _add_world_options(cmp_)
@@ -530,6 +533,22 @@ def _parser(
         default="png",
         metavar="FMT[,FMT]",
         help="figure formats, among png, svg, pdf (default: png)",
+    )
+    cmp_.add_argument(
+        "--no-maps",
+        dest="maps",
+        action="store_false",
+        help="leave out the expansion maps and greedy policies (maps-<method>.png, "
+        "policy-<method>.png)",
+    )
+    cmp_.add_argument(
+        "--maps-run",
+        dest="maps_run",
+        type=_int_type("maps-run", 0),
+        default=0,
+        metavar="R",
+        help="the run whose agents the maps show, run again from its seed after the runs "
+        "(default: 0)",
     )
     _add_run_options(cmp_, "results/compare-<env>")
 
@@ -978,6 +997,11 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
     if len({s.method_name for s in specs}) != len(specs):
         raise UsageError("each method can be compared once")
     _check_budget(args, specs)
+    if args.maps and any(args.maps_run >= s.n_runs for s in specs):
+        fewest = min(s.n_runs for s in specs)
+        raise UsageError(
+            f"--maps-run {args.maps_run}: the runs are 0 to {fewest - 1} (--runs {fewest})"
+        )
     specs = _prepare_all(specs, args)
     out = Path(args.out if args.out is not None else f"results/compare-{name}")
     _check_out(out, args.force)
@@ -1000,6 +1024,8 @@ def _cmd_compare(args: argparse.Namespace, methods: list[Method], experiment: An
                 formats=formats,
                 force=args.force,
                 extra_files={"experiment.toml": experiment_toml(specs)},
+                maps=args.maps,
+                maps_run=args.maps_run,
             )
     except RunsInterrupted as stop:
         written = sorted(out.glob("results-*.json")) if out.is_dir() else []

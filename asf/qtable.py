@@ -298,8 +298,8 @@ class DenseTable(QTable):
         ----------
         refinement : Refinement
             From the coarse keys (``n_keys_before``) to this table's keys (``n_keys_after``).
-        visits : mapping of key to per-action counts, optional
-            Visit counts of this table's keys; missing keys count as unvisited.
+        visits : mapping of int to sequence of int, optional
+            Visit counts of this table's keys, per action; missing keys count as unvisited.
         """
         if refinement.n_keys_after != self.n_keys:
             raise ValueError(

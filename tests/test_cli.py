@@ -36,6 +36,7 @@ from asf.experiments import (
 from asf.experiments.compare import result_file_name
 from asf.experiments.plots import FORMATS
 from asf.experiments.results import FORMAT, FORMAT_VERSION
+from tests import extras
 
 SMALL = ["--runs", "2", "--trials", "6", "--workers", "1"]
 TINY = ["--runs", "2", "--trials", "5", "--workers", "1"]
@@ -257,7 +258,10 @@ def test_run_on_a_layout_file(tmp_path: Path) -> None:
     "where",
     [
         ["--world", "c", "--method", "asf", "--runs", "3", "--trials", "15"],
-        ["--env", "tests.cli_envs:fixed_length", "--method", "tests.cli_envs:user_method"],
+        pytest.param(
+            ["--env", "tests.cli_envs:fixed_length", "--method", "tests.cli_envs:user_method"],
+            marks=extras.needs("pettingzoo", "gymnasium"),  # tests/cli_envs.py's environments
+        ),
     ],
     ids=["world-c-asf", "env-and-method-of-a-module"],
 )
@@ -427,6 +431,7 @@ def test_a_method_from_the_current_folder_in_a_real_process(
 # --- any environment: package.module:factory -------------------------------------------------
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_a_pettingzoo_environment_of_a_test_module(tmp_path: Path) -> None:
     out = tmp_path / "out"
     argv = ["run", "--env", "tests.cli_envs:fixed_length", "--method", "asf", "--out", str(out)]
@@ -455,6 +460,7 @@ def test_a_pettingzoo_environment_of_a_test_module(tmp_path: Path) -> None:
     assert read_results(again / "results.json") == res
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_env_args_are_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     argv = ["run", "--env", "tests.cli_envs:corridor", "--method", "full", *TINY]
@@ -529,6 +535,7 @@ def test_an_experiment_file_and_the_file_written_beside_it(tmp_path: Path) -> No
     assert (second / "experiment.toml").read_bytes() == (first / "experiment.toml").read_bytes()
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_an_experiment_file_with_several_methods(tmp_path: Path) -> None:
     exp = _write(tmp_path, "exp.toml", SEVERAL)
     first, second = tmp_path / "first", tmp_path / "second"
@@ -562,6 +569,7 @@ def test_the_command_line_overrides_the_file(tmp_path: Path) -> None:
     assert written["methods"]["asf"]["w"] == 64
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_an_experiment_file_with_a_layout_and_a_factory(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -657,6 +665,7 @@ def test_an_experiment_file_and_contradicting_options(
 # --- compare ---------------------------------------------------------------------------------
 
 
+@extras.needs("matplotlib")
 def test_compare_writes_results_table_figure_and_experiment(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -664,9 +673,9 @@ def test_compare_writes_results_table_figure_and_experiment(
     argv = ["compare", "--world", "b", "--methods", "asf", "single", *TINY, "--out", str(out)]
     assert _main(argv) == 0
     assert capsys.readouterr().err == ""
-    assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["results-asf.json", "results-single.json", "compare.md", "compare.png", "experiment.toml"]
-    )
+    files = ["results-asf.json", "results-single.json", "compare.md", "compare.png"]
+    pictures = ["maps-asf.png", "policy-asf.png", "maps-single.png", "policy-single.png"]
+    assert sorted(p.name for p in out.iterdir()) == sorted([*files, "experiment.toml", *pictures])
     asf, single = (read_results(out / f"results-{m}.json") for m in ("asf", "single"))
     assert [r.seed for r in asf.runs] == [r.seed for r in single.runs]
     table = (out / "compare.md").read_text(encoding="utf-8")
@@ -681,6 +690,7 @@ def test_compare_writes_results_table_figure_and_experiment(
         assert read_results(again / f"results-{m}.json") == read_results(out / f"results-{m}.json")
 
 
+@extras.needs("matplotlib", "pettingzoo", "gymnasium")
 def test_compare_formats_and_user_methods(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -735,6 +745,7 @@ def test_methods_lists_every_method_with_components_and_parameters(
     assert "asf.strategies.region:RegionFocus" in sections["region"]
 
 
+@extras.needs("pettingzoo", "gymnasium")
 def test_methods_of_some_names(capsys: pytest.CaptureFixture[str]) -> None:
     assert _main(["methods", "region", "tests.cli_envs:user_method"]) == 0
     sections = _sections(capsys.readouterr().out)
@@ -842,6 +853,7 @@ def test_a_dense_table_too_large_is_refused(tmp_path: Path) -> None:
     assert not out.exists()
 
 
+@extras.needs("matplotlib")
 def test_bad_reproduce_parameters(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "rep"
     assert _main(["reproduce", "--sigma", "0", "--out", str(out)]) == 2
@@ -957,6 +969,7 @@ RUNS_DONE = rb"\b[1-9][0-9]*/[0-9]+ runs"
 
 
 @needs_proc
+@extras.needs("matplotlib")
 def test_sigint_during_reproduce(tmp_path: Path) -> None:
     """Interrupted after its first finished run: every file valid, complete or partial."""
     parent = tmp_path / "work"
@@ -1028,6 +1041,7 @@ def test_sigint_during_run(tmp_path: Path) -> None:
 # --- progress -------------------------------------------------------------------------------------
 
 
+@extras.needs("matplotlib")
 def test_no_progress_bar_when_stderr_is_not_a_terminal(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

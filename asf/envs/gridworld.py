@@ -744,7 +744,7 @@ class GridWorld(MultiAgentEnv):
 
     @property
     def default_rules(self) -> bool:
-        """Whether every rule option is the default (rewards aside: they are recorded anyway)."""
+        """Whether every rule option is the default (rewards aside, which are recorded anyway)."""
         rules = self.rules()
         return all(
             rules[k] == v

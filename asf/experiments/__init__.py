@@ -22,6 +22,23 @@ from asf.experiments.experiment import (
     experiment_toml,
     load_experiment,
 )
+from asf.experiments.maps import (
+    MAP_DPI,
+    MAX_MAP_CELLS,
+    MAX_PROBE_VALUES,
+    ExpansionMap,
+    MapError,
+    PolicyMap,
+    TrainedAgents,
+    components_seen,
+    draw_expansion_maps,
+    draw_policy,
+    expansion_map,
+    greedy_policy,
+    map_file_names,
+    trained_agents,
+    write_maps,
+)
 from asf.experiments.methods import (
     ENTRY_POINT_GROUP,
     ROLES,
@@ -186,3 +203,7 @@ __all__ += ["interval_figure", "line_figure", "report_markdown", "run_metrics"]
 __all__ += ["summarize_runs", "wilson_interval", "write_report"]
 __all__ += ["BACKENDS", "Backend", "Done", "Job", "ProcessBackend", "RayBackend", "execute"]
 __all__ += ["get_backend"]
+__all__ += ["MAP_DPI", "MAX_MAP_CELLS", "MAX_PROBE_VALUES", "ExpansionMap", "MapError"]
+__all__ += ["PolicyMap", "TrainedAgents", "components_seen", "draw_expansion_maps"]
+__all__ += ["draw_policy", "expansion_map", "greedy_policy", "map_file_names", "trained_agents"]
+__all__ += ["write_maps"]

@@ -271,7 +271,7 @@ class RunSpec:
 
     @property
     def env_name(self) -> str:
-        """A short name of the environment: the world, the layout file's stem, the factory."""
+        """A short name of the environment -- the world, the layout file's stem, the factory."""
         if self.world is not None:
             return self.world
         if self.layout is not None:

@@ -83,7 +83,7 @@ class Trajectory:
 
     @property
     def steps(self) -> int:
-        """Steps of the trial (frames of its replay: ``steps + 1``)."""
+        """Steps of the trial (its replay has ``steps + 1`` frames)."""
         return len(self.rewards)
 
     @property
@@ -353,71 +353,79 @@ def _colours(n: int) -> list[Any]:
     return [cmap(i % cmap.N) for i in range(n)]
 
 
+def _draw_world(ax: Any, env: GridWorld, colours: Sequence[Any]) -> None:
+    """Draw ``env``'s grid on ``ax``: cell lines, obstacles, thin walls, each agent's goal in its
+    colour (``colours[i]``) and letter; the y axis runs down, one unit per cell."""
+    from matplotlib.patches import Rectangle
+
+    lay = env.layout
+    h, w = lay.height, lay.width
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for x in range(w + 1):
+        ax.plot([x, x], [0, h], color="0.85", lw=0.6, zorder=1)
+    for y in range(h + 1):
+        ax.plot([0, w], [y, y], color="0.85", lw=0.6, zorder=1)
+    for cell in lay.obstacles:
+        r, c = lay.coords(cell)
+        ax.add_patch(Rectangle((c, r), 1, 1, color="0.3", zorder=2))
+    for a, b in lay.walls:  # thin walls: the side two cells share
+        (ra, ca), (rb, cb) = lay.coords(a), lay.coords(b)
+        if ra == rb:
+            x = max(ca, cb)
+            ax.plot([x, x], [ra, ra + 1], color="0.1", lw=3, zorder=5)
+        else:
+            y = max(ra, rb)
+            ax.plot([ca, ca + 1], [y, y], color="0.1", lw=3, zorder=5)
+    for i, cell in enumerate(lay.goals):
+        r, c = lay.coords(cell)
+        ax.add_patch(
+            Rectangle(
+                (c + 0.08, r + 0.08),
+                0.84,
+                0.84,
+                fill=True,
+                alpha=0.25,
+                color=colours[i],
+                zorder=2,
+            )
+        )
+        ax.add_patch(
+            Rectangle(
+                (c + 0.08, r + 0.08),
+                0.84,
+                0.84,
+                fill=False,
+                lw=2,
+                edgecolor=colours[i],
+                zorder=3,
+            )
+        )
+        ax.text(
+            c + 0.82,
+            r + 0.24,
+            "abcdefghij"[i] if i < 10 else str(i),
+            ha="right",
+            va="center",
+            fontsize=7,
+            color=colours[i],
+            zorder=3,
+        )
+
+
 class _Board:
     """A grid world drawn on one matplotlib Axes, with the artists one frame changes."""
 
     def __init__(self, ax: Any, env: GridWorld, traj: Trajectory) -> None:
-        from matplotlib.patches import Circle, Rectangle
+        from matplotlib.patches import Circle
 
         self.ax, self.env, self.traj = ax, env, traj
-        lay = env.layout
-        h, w = lay.height, lay.width
         n = env.n_agents
         self.colours = _colours(n)
-        ax.set_xlim(0, w)
-        ax.set_ylim(h, 0)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
-        for x in range(w + 1):
-            ax.plot([x, x], [0, h], color="0.85", lw=0.6, zorder=1)
-        for y in range(h + 1):
-            ax.plot([0, w], [y, y], color="0.85", lw=0.6, zorder=1)
-        for cell in lay.obstacles:
-            r, c = lay.coords(cell)
-            ax.add_patch(Rectangle((c, r), 1, 1, color="0.3", zorder=2))
-        for a, b in lay.walls:  # thin walls: the side two cells share
-            (ra, ca), (rb, cb) = lay.coords(a), lay.coords(b)
-            if ra == rb:
-                x = max(ca, cb)
-                ax.plot([x, x], [ra, ra + 1], color="0.1", lw=3, zorder=5)
-            else:
-                y = max(ra, rb)
-                ax.plot([ca, ca + 1], [y, y], color="0.1", lw=3, zorder=5)
-        for i, cell in enumerate(lay.goals):
-            r, c = lay.coords(cell)
-            ax.add_patch(
-                Rectangle(
-                    (c + 0.08, r + 0.08),
-                    0.84,
-                    0.84,
-                    fill=True,
-                    alpha=0.25,
-                    color=self.colours[i],
-                    zorder=2,
-                )
-            )
-            ax.add_patch(
-                Rectangle(
-                    (c + 0.08, r + 0.08),
-                    0.84,
-                    0.84,
-                    fill=False,
-                    lw=2,
-                    edgecolor=self.colours[i],
-                    zorder=3,
-                )
-            )
-            ax.text(
-                c + 0.82,
-                r + 0.24,
-                "abcdefghij"[i] if i < 10 else str(i),
-                ha="right",
-                va="center",
-                fontsize=7,
-                color=self.colours[i],
-                zorder=3,
-            )
+        _draw_world(ax, env, self.colours)
         self.trails = [
             ax.plot(
                 [], [], color=self.colours[i], lw=2.5, alpha=0.55, zorder=6, solid_capstyle="round"

@@ -373,6 +373,10 @@ def run_metrics(
 ) -> DataFrame:
     """One row per run: the values each run contributes to a report.
 
+    A configuration is one value of ``config`` when the tables have that column (a sweep: its
+    hash), and otherwise one (world, method, axis values) combination (a results folder: one
+    file).
+
     Parameters
     ----------
     trials : pandas.DataFrame
@@ -387,10 +391,6 @@ def run_metrics(
         ``config`` column (a sweep), every column after it; without, none.
     last : int, default 20
         Final trials averaged.
-
-    A configuration is one value of ``config`` when the tables have that column (a sweep: its
-    hash), and otherwise one (world, method, axis values) combination (a results folder: one
-    file).
 
     Returns
     -------
@@ -1256,8 +1256,10 @@ class Report:
         :func:`summarize_runs`'s table (``report.csv``).
     out : pathlib.Path
         The report folder.
-    csv, markdown : pathlib.Path
-        ``report.csv`` and ``report.md``.
+    csv : pathlib.Path
+        ``report.csv``.
+    markdown : pathlib.Path
+        ``report.md``.
     figures : tuple of ReportFigure
         The figures, in the order of ``report.md``.
     notes : tuple of str
@@ -1274,7 +1276,7 @@ class Report:
 
     @property
     def paths(self) -> list[Path]:
-        """Every file written: ``report.csv``, ``report.md``, then the figures'."""
+        """Every file written -- ``report.csv``, ``report.md``, then the figures'."""
         return [self.csv, self.markdown, *(p for f in self.figures for p in f.paths)]
 
 
@@ -1455,7 +1457,7 @@ def write_report(
 
     Parameters
     ----------
-    source : path, Results, list of these, or (DataFrame, DataFrame)
+    source : path-like or Results or list or tuple of DataFrame
         A sweep folder, a results folder or file (anything :func:`~asf.experiments.load` reads),
         or the tables ``(trials, runs)`` themselves.
     out : path-like, optional

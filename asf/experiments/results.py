@@ -151,12 +151,13 @@ class Results:
     layout_file : str or None
         The layout file given on the command line, ``None`` for a named world.
     method : str
-        Method name (:data:`asf.experiments.METHODS`).
+        Method name (:func:`asf.experiments.available_methods`).
     method_description : str
         What the method is.
     params : dict
-        Every parameter the runs used: the fields of :class:`asf.experiments.Params`, plus
-        ``n_trials``, ``max_steps``, ``greedy_cap``, ``storage`` and ``record_signals``.
+        Every parameter the runs used: the method's parameters
+        (:meth:`asf.experiments.Method.resolve`), plus ``n_trials``, ``max_steps``,
+        ``greedy_cap``, ``storage`` and ``record_signals``.
     seed : int
         The base seed; run ``r`` uses the seed derived from it as ``seed_derivation`` says.
     seed_derivation : str
@@ -246,12 +247,12 @@ class Results:
     def from_dict(cls, doc: Mapping[str, Any]) -> Results:
         """Build from a decoded document, after :func:`validate_results`.
 
+        Fields of format version 2 in a version 1 document are ignored (version 1 has none).
+
         Raises
         ------
         ResultsFormatError
             If ``doc`` does not follow the format (nothing else, whatever ``doc`` is).
-
-        Fields of format version 2 in a version 1 document are ignored (version 1 has none).
         """
         validate_results(doc)
         v2 = doc["format_version"] >= 2

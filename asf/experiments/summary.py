@@ -50,21 +50,27 @@ class ConfigStats:
 
     Attributes
     ----------
-    n_runs, n_trials : int
+    n_runs : int
+        Runs.
+    n_trials : int
+        Learning trials per run.
     n_expanded : int
         Runs in which at least one agent expanded its focus.
     first_expansions : list[int]
         First-expansion trial of each run that expanded.
     last_n : int
         Number of final trials in ``last_mean`` (``min(LAST, n_trials)``).
-    last_mean, last_sd : float
-        Mean over runs of each run's mean steps over its last ``last_n`` trials, and the standard
-        deviation of those run means across runs.
+    last_mean : float
+        Mean over runs of each run's mean steps over its last ``last_n`` trials.
+    last_sd : float
+        Standard deviation across runs of those run means.
     last_wobble : float
         Mean over runs of the standard deviation of steps within the last ``last_n`` trials: how
         much the policy still oscillates at the end of learning.
-    total_mean, total_sd : float
-        Mean and standard deviation over runs of the steps summed over all trials.
+    total_mean : float
+        Mean over runs of the steps summed over all trials.
+    total_sd : float
+        Standard deviation over runs of the steps summed over all trials.
     greedy_successes : int
         Runs whose final greedy trial finished within the cap.
     q_before : list[int]

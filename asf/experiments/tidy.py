@@ -278,7 +278,7 @@ def load(source: Source | Iterable[Source]) -> DataFrame:
 
     Parameters
     ----------
-    source : path, Results, or list of these
+    source : path-like or Results or list
         A results file; a folder, of which every ``*.json`` file that is an asf results file
         (``"format": "asf-results"``) is read, in order of file name, and other JSON files are
         skipped; a :class:`~asf.experiments.Results`; or a list of any of these.
@@ -378,7 +378,7 @@ def runs_table(source: Source | Iterable[Source]) -> DataFrame:
 
     Parameters
     ----------
-    source : path, Results, or list of these
+    source : path-like or Results or list
         As for :func:`load`.
 
     Returns

@@ -112,8 +112,10 @@ class Anova:
         0 when there is nothing to explain or no degrees of freedom.
     f : float
         F statistic (``nan`` without degrees of freedom, ``inf`` when ``MSE`` is 0).
-    df_between, df_within : int
-        Degrees of freedom of the F test.
+    df_between : int
+        Degrees of freedom of the F test between groups.
+    df_within : int
+        Degrees of freedom of the F test within groups.
     p_value : float
         Upper-tail probability of ``f`` (1 without degrees of freedom or without variance to
         explain, 0 when ``MSE`` is 0 and ``SSB`` is not).
@@ -150,9 +152,10 @@ class Relevance:
     evidence : bool
         Whether every analysis has at least ``min_df`` within-group degrees of freedom; without,
         ``score`` says nothing yet.
-    overall, same_step : Anova
-        The analyses by cells ``(key, action)`` and ``(key, action, step)``; ``same_step`` is
-        ``None`` without time control.
+    overall : Anova
+        The analysis by cells ``(key, action)``.
+    same_step : Anova or None
+        The analysis by cells ``(key, action, step)``; ``None`` without time control.
     """
 
     agent: int
