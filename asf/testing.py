@@ -58,6 +58,7 @@ from asf.strategies.base import StateFocus
 from asf.strategies.component import FocusMap, MapRefinement
 
 __all__ = [
+    "DEFAULT_SIZES",
     "ConformanceError",
     "check_detector",
     "check_focus_strategy",

@@ -185,13 +185,7 @@ def _constant_doc(app, what, name, obj, options, lines):
 #: Public names a module defines and the documentation uses but its ``__all__`` leaves out.
 #: (Their docstrings, or the documentation pages, refer to them; each would belong in its module's
 #: ``__all__``.)
-API_EXTRAS: dict[str, tuple[str, ...]] = {
-    "asf.experiments.results": ("results_schema", "MAX_BYTES", "MAX_DEPTH"),
-    "asf.experiments.output": ("MAX_NAME_BYTES",),
-    "asf.experiments.store": ("StoredConfig",),  # what Store.configs and Store.results return
-    "asf.experiments.tidy": ("Source",),  # the type of load's argument
-    "asf.testing": ("DEFAULT_SIZES",),
-}
+API_EXTRAS: dict[str, tuple[str, ...]] = {}
 
 #: Descriptions of names that have no docstring or ``#:`` comment to show.
 API_DESCRIPTIONS = {

@@ -79,7 +79,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-__all__ = ["Output", "OutputError", "OutputLockedError", "check_out"]
+__all__ = [
+    "MAX_NAME_BYTES",
+    "Output",
+    "OutputError",
+    "OutputLockedError",
+    "check_out",
+]
 
 log = logging.getLogger("asf")
 

@@ -48,11 +48,14 @@ from asf.envs.gridworld import Layout
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "MAX_BYTES",
+    "MAX_DEPTH",
     "SIGNAL_COLUMNS",
     "Results",
     "ResultsFormatError",
     "RunRecord",
     "read_results",
+    "results_schema",
     "validate_results",
     "write_results",
 ]

@@ -67,6 +67,7 @@ __all__ = [
     "Store",
     "StoreError",
     "StoreLockedError",
+    "StoredConfig",
     "SweepEntry",
     "is_sweep_folder",
     "read_sweep",

@@ -75,6 +75,7 @@ __all__ = [
     "CSV_DTYPES",
     "RUN_COLUMNS",
     "TRIAL_COLUMNS",
+    "Source",
     "export_csv",
     "load",
     "load_csv",
