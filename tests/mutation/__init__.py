@@ -1,0 +1,1 @@
+"""Support for the mutation-testing run (docs/testing.md, tests/MUTANTS.md)."""
