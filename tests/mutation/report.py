@@ -1,0 +1,273 @@
+"""Regenerate ``tests/MUTANTS.md`` from mutmut's results, the re-checks and the reasons.
+
+Usage (from the repository root)::
+
+    python -m tests.mutation.check --out after.txt       # re-check the survivors first
+    python -m tests.mutation.report --after after.txt    # then rewrite tests/MUTANTS.md
+    python -m tests.mutation.report --after old.txt new.txt --reasons more.tsv --dry-run
+
+Sources, all overridable by a flag:
+
+* ``--workdir`` (default ``$TMPDIR/asf-mutation``, as for :mod:`tests.mutation.run`): mutmut's
+  work copy. Its results give the counts *before* (what the suite as mutmut ran it killed), the
+  survivors and the mutants no test reaches; the changed line of each is read from its
+  ``mutants/`` (the mutated function against its ``__mutmut_orig``).
+* ``--after``: output files of :mod:`tests.mutation.check`, later files overriding earlier ones.
+  A survivor they report ``killed`` counts as *killed by the new tests*; their ``# tests:`` lines
+  name those tests in the counts' preamble.
+* ``--md`` (default ``tests/MUTANTS.md``): the file itself. Its header (up to ``## Counts``), its
+  closing ``## Status of this measurement`` section and the category and reason of every mutant
+  it lists are kept, so reasons written by hand survive a regeneration.
+* ``--reasons``: tab-separated ``name, category, reason`` lines (``#`` comments) that set or
+  change a mutant's category (``message``, ``equivalent``, ``performance``, ``tolerance``,
+  ``unreachable``, ``open``) and reason.
+
+A survivor found in none of them is *message* when the change sits in a validator's name
+argument (checked by pattern), else *open*.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import difflib
+import re
+import sys
+import tempfile
+from collections import Counter
+from datetime import date
+from pathlib import Path
+
+from tests.mutation.run import ROOT, counts, module_of, results
+
+DEFAULT_WORKDIR = Path(tempfile.gettempdir()) / "asf-mutation"  # as run.py
+NO_TESTS = {5, 33}
+CATEGORIES = ("equivalent", "performance", "tolerance", "unreachable", "message", "open")
+TITLES = {
+    "message": "Message text",
+    "equivalent": "Equivalent",
+    "performance": "Performance only",
+    "tolerance": "Rounding-noise tolerances",
+    "unreachable": "Unreachable",
+    "open": "Open (not killed, not shown equivalent)",
+}
+EXPLAINED = ("message", "equivalent", "performance", "tolerance")
+SECTION = {v: k for k, v in TITLES.items()}
+VALIDATORS = (
+    r"(fields|as_list|as_ints|as_int|as_float|as_floats|_int|as_bool|positive_int|resolve_class"
+    r"|in_open|in_closed|in_half_open|in_open_closed|one_of|_check_components|_pairs)"
+)
+
+
+def changed_lines(workdir: Path, codes: dict[str, int | None]) -> dict[str, str]:
+    """``name -> "- old | + new"`` for every mutant named in ``codes``."""
+    root = workdir / "mutants"
+    cache: dict[Path, dict[str, str]] = {}
+
+    def functions(path: Path) -> dict[str, str]:
+        if path not in cache:
+            src = path.read_text(encoding="utf-8")
+            lines = src.splitlines()
+            cache[path] = {
+                node.name: "\n".join(lines[node.lineno - 1 : node.end_lineno])
+                for node in ast.walk(ast.parse(src))
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            }
+        return cache[path]
+
+    out = {}
+    for name in codes:
+        module, _, fn = name.rpartition(".")
+        path = root / (module.replace(".", "/") + ".py")
+        if not path.exists():
+            path = root / module.replace(".", "/") / "__init__.py"
+        funcs = functions(path)
+        orig = funcs.get(fn.rsplit("__mutmut_", 1)[0] + "__mutmut_orig")
+        mut = funcs.get(fn)
+        parts = []
+        if orig and mut:
+            diff = difflib.unified_diff(
+                orig.splitlines()[1:], mut.splitlines()[1:], lineterm="", n=0
+            )
+            for d in diff:
+                if not d.startswith(("---", "+++", "@@")):
+                    parts.append(d[0] + " " + d[1:].strip())
+        out[name] = " | ".join(parts)
+    return out
+
+
+def auto_category(diff: str) -> tuple[str, str] | None:
+    """``("message", reason)`` when only a validator's name argument changes."""
+    minus = " ".join(d[2:] for d in diff.split(" | ") if d.startswith("- "))
+    plus = " ".join(d[2:] for d in diff.split(" | ") if d.startswith("+ "))
+    if not re.search(VALIDATORS + r"\(", minus):
+        return None
+    sm, sp = re.findall(r'"[^"]*"', minus), re.findall(r'"[^"]*"', plus)
+    if sm != sp and len(sm) == len(sp):
+        return "message", "the name a validator writes into its error message"
+    tm = [t.strip() for t in minus.split(",")]
+    tp = [t.strip() for t in plus.split(",")]
+    diffs = [(a, b) for a, b in zip(tm, tp, strict=False) if a != b]
+    first = diffs[0][0] if diffs else (tm[len(tp)] if len(tm) > len(tp) else "")
+    if first.split("(")[-1].startswith(('"', 'f"', "what")):
+        return "message", "the name argument of a validator dropped: only its error message changes"
+    return None
+
+
+def parse_md(text: str) -> tuple[str, str, dict[str, tuple[str, str]]]:
+    """The header, the closing section and ``name -> (category, reason)`` of a MUTANTS.md."""
+    header = text.split("\n## Counts", 1)[0].rstrip("\n")
+    status = "## Status of this measurement"
+    footer = ""
+    if "\n" + status in text:
+        footer = status + text.split("\n" + status, 1)[1]
+    listed: dict[str, tuple[str, str]] = {}
+    category = None
+    for line in text.splitlines():
+        m = re.match(r"^## (.*?) \(\d+\)$", line)
+        if line.startswith("## "):
+            category = SECTION.get(m.group(1)) if m else None
+            continue
+        m = re.match(r"^\* `([^`]+)`(?: -- (.*))?$", line)
+        if category and m:
+            listed[m.group(1)] = (category, m.group(2) or "")
+    return header, footer.rstrip("\n"), listed
+
+
+def read_after(paths: list[Path]) -> tuple[dict[str, str], list[str]]:
+    verdicts: dict[str, str] = {}
+    tests: list[str] = []
+    for path in paths:
+        for line in path.read_text(encoding="utf-8").splitlines():
+            if line.startswith("# tests:"):
+                tests += [t for t in line.split(":", 1)[1].split() if t not in tests]
+            elif len(parts := line.split()) >= 2 and parts[0] in ("killed", "survived"):
+                verdicts[parts[1]] = parts[0]
+    return verdicts, tests
+
+
+def read_reasons(paths: list[Path]) -> dict[str, tuple[str, str]]:
+    out = {}
+    for path in paths:
+        for line in path.read_text(encoding="utf-8").splitlines():
+            if line.strip() and not line.startswith("#"):
+                name, cat, reason = line.split("\t")
+                if cat not in CATEGORIES:
+                    raise SystemExit(f"{path}: unknown category {cat!r} for {name}")
+                out[name] = (cat, reason)
+    return out
+
+
+def render(workdir: Path, after: list[Path], md: Path, reasons: list[Path]) -> str:
+    codes = results(workdir)
+    before = counts(codes)
+    header, footer, listed = parse_md(md.read_text(encoding="utf-8"))
+    listed.update(read_reasons(reasons))
+    verdicts, tests = read_after(after)
+    surv = {n: c for n, c in codes.items() if c == 0}
+    notests = {n: c for n, c in codes.items() if c in NO_TESTS}
+    diffs = changed_lines(workdir, {**surv, **notests})
+    groups: dict[str, list[tuple[str, str, str]]] = {}
+    killed_after: Counter[str] = Counter()
+    for name in sorted(surv):
+        if verdicts.get(name) == "killed":
+            killed_after[module_of(name)] += 1
+            continue
+        if name in listed and listed[name][0] != "open":
+            cat, reason = listed[name]
+        else:
+            cat, reason = auto_category(diffs[name]) or ("open", listed.get(name, ("", ""))[1])
+        groups.setdefault(cat, []).append((name, diffs[name], reason))
+    by_module: dict[str, Counter[str]] = {}
+    for cat, items in groups.items():
+        for name, _, _ in items:
+            by_module.setdefault(module_of(name), Counter())[cat] += 1
+    new_tests = ", ".join(f"`{t}`" for t in tests) or "none"
+    out = [header, "", "## Counts", ""]
+    out.append(
+        f"Measured on {date.today().isoformat()} (mutmut 3, 2 workers, the configuration of "
+        "`pyproject.toml`), over the mutants that ran. *Before*: the suite as mutmut ran it; "
+        f"*after*: with the new tests ({new_tests}), each survivor re-run with "
+        "`python -m tests.mutation.check`. *Not run*: mutants the measurement did not reach in "
+        "its time (see the note at the end). Killed includes timeouts.\n"
+    )
+    out.append(
+        "| module | generated | not run | no tests | killed before | survived before | killed by "
+        "the new tests | survived after | of which message / equivalent / performance / "
+        "tolerance | open |"
+    )
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    tot: Counter[str] = Counter()
+    for mod in sorted(before):
+        b = before[mod]
+        cc = by_module.get(mod, Counter())
+        row = {
+            "gen": b["generated"], "nr": b["not run"], "nt": b["no tests"],
+            "k": b["killed"] + b["timeout"], "s": b["survived"], "ka": killed_after[mod],
+        }  # fmt: skip
+        row["sa"] = row["s"] - row["ka"]
+        row["ex"] = sum(cc[c] for c in EXPLAINED)
+        row["eq"] = cc["equivalent"] + cc["performance"] + cc["unreachable"]
+        row["op"] = cc["open"]
+        tot.update(row)
+        split = " / ".join(str(cc[c]) for c in EXPLAINED)
+        out.append(
+            f"| `{mod}` | {row['gen']} | {row['nr']} | {row['nt']} | {row['k']} | {row['s']} | "
+            f"{row['ka']} | {row['sa']} | {split} | {row['op']} |"
+        )
+    out.append(
+        f"| **total** | {tot['gen']} | {tot['nr']} | {tot['nt']} | {tot['k']} | {tot['s']} | "
+        f"{tot['ka']} | {tot['sa']} | {tot['ex']} | {tot['op']} |"
+    )
+    ran = tot["k"] + tot["s"]
+    killed = tot["k"] + tot["ka"]
+    out.append("")
+    out.append(
+        f"Of the {ran} mutants that ran (killed or survived; {tot['nr']} were never run, "
+        f"{tot['nt']} reach no test), {killed} are killed and {tot['sa']} survive: "
+        f"{tot['ex']} explained (message, equivalent, performance, tolerance) and {tot['op']} "
+        f"open. Over the {ran - tot['eq']} that are not equivalent (equivalent, performance "
+        f"only), the kill rate is {100.0 * killed / max(1, ran - tot['eq']):.1f} %."
+    )
+    out.append("")
+    for cat in CATEGORIES:
+        items = groups.get(cat, [])
+        if not items:
+            continue
+        out.append(f"## {TITLES[cat]} ({len(items)})\n")
+        for name, diff, reason in items:
+            out.append(f"* `{name}`" + (f" -- {reason}" if reason else ""))
+            out.append(f"  `{diff.replace('`', chr(39))[:220]}`")
+        out.append("")
+    if notests:
+        out.append(f"## Not reached by the selected tests ({len(notests)})\n")
+        out.append(
+            "mutmut found no test of the selection that calls these functions (they are "
+            "exercised elsewhere, e.g. by the compiled engine's tests, or not at all):\n"
+        )
+        for name in sorted(notests):
+            out.append(f"* `{name}`: `{diffs[name].replace('`', chr(39))[:200]}`")
+        out.append("")
+    if footer:
+        out.append(footer)
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--workdir", type=Path, default=DEFAULT_WORKDIR, help="mutmut's work copy")
+    parser.add_argument("--after", type=Path, nargs="*", default=[], help="check outputs")
+    parser.add_argument("--md", type=Path, default=ROOT / "tests" / "MUTANTS.md")
+    parser.add_argument("--reasons", type=Path, nargs="*", default=[], help="TSV of reasons")
+    parser.add_argument("--dry-run", action="store_true", help="print instead of writing")
+    args = parser.parse_args(argv)
+    text = render(args.workdir, args.after, args.md, args.reasons)
+    if args.dry_run:
+        sys.stdout.write(text)
+    else:
+        args.md.write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
