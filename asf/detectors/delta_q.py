@@ -11,7 +11,7 @@ import attrs
 
 from asf._plain import as_bool, as_float, as_floats, as_list, fields
 from asf._plain import as_int as _int
-from asf._validate import as_int, in_open, positive_int
+from asf._validate import MAX_INT, as_int, in_open, positive_int
 from asf.components import param
 from asf.detectors.base import ConvergenceDetector
 from asf.stats import UpdateStats, Verdict
@@ -87,7 +87,12 @@ def _check_trend_windows(inst: DeltaQDetector, _attr: object, value: object) -> 
         or value <= 0
     ):
         raise ValueError(f"trend_windows must be a positive number of windows, got {value!r}")
-    if round(value * inst.sigma) < 1:
+    samples = value * inst.sigma
+    if not math.isfinite(samples) or samples > MAX_INT:
+        raise ValueError(
+            f"trend_windows x sigma must be at most 2**63 - 1 samples, got {value!r} x {inst.sigma}"
+        )
+    if round(samples) < 1:
         raise ValueError(
             f"trend_windows x sigma must be at least one sample, got {value!r} x {inst.sigma}"
         )

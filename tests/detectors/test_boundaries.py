@@ -351,3 +351,12 @@ def test_sample_variance_from_running_sums() -> None:
     # the noise is below 1e-12 of the scale and is no variance
     assert _variance(3, 0.1 + 0.1 + 0.1, 0.01 + 0.01 + 0.01) == 0.0
     assert _variance(3, 6.0, 14.0) == 1.0  # values 1, 2, 3
+
+
+def test_trend_windows_too_large_for_a_sample_count_is_refused_by_name() -> None:
+    # 1e308 windows x sigma 16 overflows to infinity: refused as a ValueError that says so, not
+    # an OverflowError from round() (found by tests/fuzz/test_constructors.py)
+    for tw in (1e308, 2.0**60):
+        with pytest.raises(ValueError, match=r"trend_windows x sigma must be at most 2\*\*63 - 1"):
+            DeltaQDetector(trend_windows=tw, sigma=16, w=256)
+    assert DeltaQDetector(trend_windows=2.0**58, sigma=16, w=256).trend_windows == 2.0**58
