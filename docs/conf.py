@@ -182,11 +182,6 @@ def _constant_doc(app, what, name, obj, options, lines):
 # exports it), not ``asf.strategies.component.ComponentFocus``. A package's page shows its
 # docstring, where each of its names is documented, and the pages of its modules.
 
-#: Public names a module defines and the documentation uses but its ``__all__`` leaves out.
-#: (Their docstrings, or the documentation pages, refer to them; each would belong in its module's
-#: ``__all__``.)
-API_EXTRAS: dict[str, tuple[str, ...]] = {}
-
 #: Descriptions of names that have no docstring or ``#:`` comment to show.
 API_DESCRIPTIONS = {
     "asf.__version__": ("str", "The version of asf, a string such as ``'0.1.0'``."),
@@ -226,7 +221,7 @@ def public_names(modname: str) -> list[str]:
                 or ("", name) in docs
             )
         ]
-    return names + [n for n in API_EXTRAS.get(modname, ()) if n not in names]
+    return names
 
 
 def _kind(obj: object) -> str:

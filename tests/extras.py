@@ -39,20 +39,26 @@ def required() -> bool:
     return os.environ.get(REQUIRE) == "1"
 
 
+def _extra(module: str) -> str:
+    """The extra that provides ``module``; ``KeyError`` for a package that is not optional."""
+    top = module.partition(".")[0]
+    if top not in EXTRA_OF:
+        raise KeyError(f"{module!r} is not an optional package; known: {', '.join(EXTRA_OF)}")
+    return EXTRA_OF[top]
+
+
 def need(module: str) -> ModuleType:
     """Import ``module`` (a key of :data:`EXTRA_OF`), or skip the calling test module.
 
     Call it at module level, before importing what needs the package. Under
     ``ASF_REQUIRE_EXTRAS=1`` a missing package raises the ``ImportError`` instead.
     """
-    if module.partition(".")[0] not in EXTRA_OF:
-        raise KeyError(f"{module!r} is not an optional package; known: {', '.join(EXTRA_OF)}")
+    extra = _extra(module)
     try:
         return importlib.import_module(module)
     except ImportError as err:
         if required():
             raise
-        extra = EXTRA_OF[module.partition(".")[0]]
         pytest.skip(
             f"needs the {extra!r} extra (pip install -e '.[{extra}]'): {err}",
             allow_module_level=True,
@@ -64,14 +70,9 @@ def needs(*modules: str) -> pytest.MarkDecorator:
 
     Under ``ASF_REQUIRE_EXTRAS=1`` nothing is skipped: the test runs and its import fails it.
     """
-    missing = []
-    for module in modules:
-        top = module.partition(".")[0]
-        if top not in EXTRA_OF:
-            raise KeyError(f"{module!r} is not an optional package; known: {', '.join(EXTRA_OF)}")
-        if importlib.util.find_spec(top) is None:
-            missing.append(module)
-    extras = sorted({EXTRA_OF[m.partition(".")[0]] for m in missing})
+    wanted = {module: _extra(module) for module in modules}
+    missing = [m for m in modules if importlib.util.find_spec(m.partition(".")[0]) is None]
+    extras = sorted({wanted[m] for m in missing})
     reason = f"needs the {', '.join(map(repr, extras))} extra (missing: {', '.join(missing)})"
     return pytest.mark.skipif(bool(missing) and not required(), reason=reason)
 

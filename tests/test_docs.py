@@ -289,7 +289,7 @@ def _public_modules() -> list[str]:
 
 def _public_names(modname: str) -> list[str]:
     """``__all__``; without one, the classes and functions the module defines and the constants
-    it documents with ``#:``; plus what docs/conf.py's API_EXTRAS adds."""
+    it documents with ``#:``."""
     from sphinx.pycode import ModuleAnalyzer
 
     module = importlib.import_module(modname)
@@ -306,7 +306,7 @@ def _public_names(modname: str) -> list[str]:
                 or ("", name) in docs
             )
         ]
-    return names + list(_conf().API_EXTRAS.get(modname, ()))
+    return names
 
 
 _DIRECTIVE = re.compile(

@@ -28,13 +28,11 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from tests.mutation.run import IGNORE, ROOT, results
+from tests.mutation.run import DEFAULT_WORKDIR, IGNORE, ROOT, results
 
-DEFAULT_WORKDIR = Path(tempfile.gettempdir()) / "asf-mutation"  # as run.py
 DEFAULT_PATTERNS = ("test_boundaries.py", "test_*kills*.py")
 
 

@@ -33,15 +33,13 @@ import ast
 import difflib
 import re
 import sys
-import tempfile
 from collections import Counter
 from datetime import date
 from pathlib import Path
 
-from tests.mutation.run import ROOT, counts, module_of, results
+from tests.mutation.run import DEFAULT_WORKDIR, ROOT, STATUS, counts, module_of, results
 
-DEFAULT_WORKDIR = Path(tempfile.gettempdir()) / "asf-mutation"  # as run.py
-NO_TESTS = {5, 33}
+NO_TESTS = {code for code, status in STATUS.items() if status == "no tests"}
 CATEGORIES = ("equivalent", "performance", "tolerance", "unreachable", "message", "open")
 TITLES = {
     "message": "Message text",

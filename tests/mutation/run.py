@@ -36,6 +36,8 @@ IGNORE = shutil.ignore_patterns(
 # mutmut's exit codes (mutmut.stats.status_by_exit_code)
 STATUS = {1: "killed", 3: "killed", 0: "survived", 5: "no tests", 33: "no tests", None: "not run"}
 TIMEOUT = {36, 24, -24, 152, 255}
+#: Where mutmut works (a copy of the tree), unless ``--workdir`` says otherwise.
+DEFAULT_WORKDIR = Path(tempfile.gettempdir()) / "asf-mutation"
 COLUMNS = ("generated", "killed", "timeout", "survived", "no tests", "not run")
 
 
@@ -74,9 +76,7 @@ def print_counts(table: dict[str, Counter[str]]) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help="mutant-name globs (default: all)")
-    parser.add_argument(
-        "--workdir", type=Path, default=Path(tempfile.gettempdir()) / "asf-mutation"
-    )
+    parser.add_argument("--workdir", type=Path, default=DEFAULT_WORKDIR)
     parser.add_argument("--workers", type=int, default=2, help="mutmut --max-children")
     parser.add_argument("--counts", action="store_true", help="only print the last run's counts")
     parser.add_argument("--survivors", action="store_true", help="also list the survivors")
