@@ -12,7 +12,9 @@ The checkout's ``tests/`` directory is first copied over the work copy's (``WORK
 test files inside ``WORKDIR/mutants`` with ``MUTANT_UNDER_TEST`` set to the mutant's name -- the
 trampoline mutmut uses to switch one mutant on -- with mutmut's fixed hypothesis seed and the
 ``mutation`` profile (:mod:`tests.mutation.profile`). A failing (or timed-out) run kills the
-mutant. One line per mutant is printed: ``killed NAME RC`` or ``survived NAME``; the first line
+mutant; a run in which pytest never ran the tests (exit 4, a usage error, or 5, no test
+collected) is ``error``, never a kill, and makes the command exit 1. One line per mutant is
+printed: ``killed NAME RC``, ``error NAME RC`` or ``survived NAME``; the first line
 of ``--out`` records the test files (``# tests: ...``) for :mod:`tests.mutation.report`.
 
 The default tests are the files written to kill survivors: every ``test_boundaries.py`` and
@@ -28,6 +30,7 @@ import os
 import shutil
 import subprocess
 import sys
+from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -62,6 +65,20 @@ def run_one(workdir: Path, name: str, tests: list[str], timeout: float) -> tuple
     return name, done.returncode
 
 
+#: pytest's exit codes that mean it never ran the tests (usage error, no test collected): such a
+#: run says nothing about the mutant. 2 (collection interrupted, e.g. by a mutant that breaks an
+#: import) and 3 (internal error) count as kills, as mutmut counts them.
+NOT_TESTED = {4, 5}
+
+
+def verdict(rc: int | None) -> str:
+    """``survived`` (exit 0), ``error`` (pytest never ran the tests) or ``killed`` (else, or a
+    timeout: ``None``)."""
+    if rc == 0:
+        return "survived"
+    return "error" if rc in NOT_TESTED else "killed"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help="mutant-name globs (default: every survivor)")
@@ -73,28 +90,42 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-sync", action="store_true", help="do not copy tests/ over")
     args = parser.parse_args(argv)
     tests = args.tests or default_tests()
+    missing = [t for t in tests if not (ROOT / t).is_file()]
+    if missing:
+        parser.error(
+            f"--tests: no such test file: {', '.join(missing)} (paths relative to {ROOT}; "
+            "mutant names go before --tests)"
+        )
     codes = results(args.workdir)
     survivors = sorted(n for n, c in codes.items() if c == 0)
     pats = args.names or ["*"]
     names = [n for n in survivors if any(fnmatch.fnmatchcase(n, p) for p in pats)]
     names += [p for p in args.names if p in codes and p not in names]  # named non-survivors
+    unmatched = [p for p in args.names if not any(fnmatch.fnmatchcase(n, p) for n in codes)]
+    if unmatched:
+        parser.error(f"no mutant in {args.workdir} matches: {', '.join(unmatched)}")
     if not args.no_sync:
         sync_tests(args.workdir)
     out = open(args.out, "w", encoding="utf-8") if args.out else None
     if out:
         out.write("# tests: " + " ".join(tests) + "\n")
-    n_killed = 0
+    tally: Counter[str] = Counter()
     with ThreadPoolExecutor(max(1, args.workers)) as pool:
         for name, rc in pool.map(lambda n: run_one(args.workdir, n, tests, args.timeout), names):
-            line = f"survived {name}" if rc == 0 else f"killed {name} {rc}"
-            n_killed += rc != 0
+            word = verdict(rc)
+            tally[word] += 1
+            line = f"{word} {name}" + ("" if rc == 0 else f" {rc}")
             print(line, flush=True)
             if out:
                 out.write(line + "\n")
     if out:
         out.close()
-    print(f"{n_killed} of {len(names)} killed", file=sys.stderr)
-    return 0
+    print(
+        f"{tally['killed']} of {len(names)} killed, {tally['error']} not tested "
+        "(pytest could not run the tests: usage error or no test collected)",
+        file=sys.stderr,
+    )
+    return 1 if tally["error"] else 0
 
 
 if __name__ == "__main__":
