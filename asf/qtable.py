@@ -300,11 +300,23 @@ class DenseTable(QTable):
             From the coarse keys (``n_keys_before``) to this table's keys (``n_keys_after``).
         visits : mapping of int to sequence of int, optional
             Visit counts of this table's keys, per action; missing keys count as unvisited.
+
+        Raises
+        ------
+        ValueError
+            If the refinement does not end at this table, a coarse key has no child, or a key of
+            ``visits`` is not one of this table's keys.
         """
         if refinement.n_keys_after != self.n_keys:
             raise ValueError(
                 f"coarsening expects a table of {refinement.n_keys_after} keys, this one has "
                 f"{self.n_keys}"
+            )
+        if visits and not (0 <= min(visits) and max(visits) < self.n_keys):
+            outside = sorted(k for k in visits if not 0 <= k < self.n_keys)
+            raise ValueError(
+                f"visits: keys must be this table's keys, 0 to {self.n_keys - 1}; got "
+                f"{', '.join(map(str, outside[:5]))}{' ...' if len(outside) > 5 else ''}"
             )
         n_coarse = refinement.n_keys_before
         parents = refinement.parents()
@@ -327,7 +339,7 @@ class DenseTable(QTable):
         single = counts[parents] == 1
         if visits:
             for k, v in visits.items():
-                if 0 <= k < self.n_keys and single[k] and sum(v) > 0:
+                if single[k] and sum(v) > 0:
                     # the whole-table rule adds a visited only child to 0.0 (turns -0.0 into 0.0)
                     table_rows[int(parents[k])] = [x + 0.0 for x in rows[k]]
         members = np.flatnonzero(~single)

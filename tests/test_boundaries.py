@@ -85,11 +85,22 @@ def test_only_children_keep_their_rows_and_signs_of_zero() -> None:
     assert out[0] == [0.0, 1.0] and not np.signbit(out[0][0])
 
 
-def test_visit_keys_outside_the_table_are_ignored_by_a_renumbering() -> None:
-    # every group one child (a pure renumbering), keys -1 and 3 (= n_keys) in the visit counts:
-    # the rows are moved, nothing is read at those keys
+@pytest.mark.parametrize("parents", [[1, 0, 2], [0, 1, 1]], ids=["renumbering", "merge"])
+@pytest.mark.parametrize("key", [-1, 3])
+def test_visit_keys_outside_the_table_are_refused(parents: list[int], key: int) -> None:
+    # keys 0..2 exist; -1 would wrap onto the last key's weight, 3 (= n_keys) index past it --
+    # on either path, a renumbering (every group one child) or a merge of keys 1 and 2
     rows = [[1.0], [2.0], [3.0]]
-    assert merged(rows, [1, 0, 2], 3, {-1: [5], 3: [5]}) == [[2.0], [1.0], [3.0]]
+    with pytest.raises(
+        ValueError, match=rf"visits: keys must be this table's keys, 0 to 2; got {key}"
+    ):
+        merged(rows, parents, max(parents) + 1, {key: [5], 1: [1]})
+
+
+def test_visit_keys_at_the_table_edges_are_accepted() -> None:
+    # 0 and n_keys - 1 are keys: key 2 (visited) and key 1 (not) merge into key 1's group
+    rows = [[1.0], [2.0], [3.0]]
+    assert merged(rows, [0, 1, 1], 2, {0: [1], 2: [4]}) == [[1.0], [3.0]]
 
 
 def test_every_coarse_key_needs_a_child() -> None:
