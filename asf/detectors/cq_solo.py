@@ -173,7 +173,7 @@ def _renumbered(reference: RewardReference, solo: Any, env: Any) -> RewardRefere
     if solo_cell is None or run_cell is None:
         return reference
     index = {run_cell(k): k for k in range(env.state_sizes[0])}
-    if all(solo_cell(k) == index.get(solo_cell(k)) for k in range(solo.state_sizes[0])):
+    if all(index.get(solo_cell(k)) == k for k in range(solo.state_sizes[0])):
         return reference
     out = RewardReference()
     for s, a in reference.pairs():
