@@ -63,6 +63,7 @@ from asf.components import param
 from asf.stats import UpdateStats, Verdict
 from asf.strategies.base import JointState
 from asf.strategies.component import ComponentFocus, FocusMap, MapRefinement
+from asf.strategies.region import verdict_states
 from asf.strategies.relevance import Relevance, RelevanceMeasure
 
 __all__ = ["AgentwiseFocus", "AgentwiseRefinement"]
@@ -269,7 +270,7 @@ class AgentwiseFocus(ComponentFocus):
     def propose(self, verdict: Verdict) -> FocusMap | None:
         n_own = self.sizes[self.agent]
         if self.localise and verdict.states is not None:
-            states = sorted(s for s in verdict.states if 0 <= s < n_own)
+            states = sorted(verdict_states(verdict.states, n_own))
             if not states:
                 return None
         else:

@@ -163,13 +163,7 @@ class RegionFocus(ComponentFocus):
         if verdict.states is None:
             return None if self.unlocalised == "all" else frozenset()
         n_own = self.sizes[self.agent]
-        named = set()
-        for s in verdict.states:
-            if not _is_index(s) or not 0 <= s < n_own:
-                raise ValueError(
-                    f"verdict states must be own local states in range({n_own}), got {s!r}"
-                )
-            named.add(int(s))
+        named = verdict_states(verdict.states, n_own)
         out = set(named)
         if self.neighbours is not None:
             for s in named:
@@ -253,6 +247,17 @@ class _NeighbourTable:
 
 def _is_index(x: object) -> bool:
     return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+def verdict_states(states: Iterable[object], n_own: int) -> frozenset[int]:
+    """The own local states a verdict names (``Verdict.states``), checked: each an integer in
+    ``range(n_own)``; a bool or a float is refused, not read as a state."""
+    for s in states:
+        if not _is_index(s) or not 0 <= s < n_own:  # type: ignore[operator]
+            raise ValueError(
+                f"verdict states must be own local states in range({n_own}), got {s!r}"
+            )
+    return frozenset(int(s) for s in states)  # type: ignore[call-overload]
 
 
 def grid_neighbours(
