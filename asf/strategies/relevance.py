@@ -299,6 +299,14 @@ class GroupedStats:
             self._recent.append((as_int(cell, f"recent[{i}]", 0, 2**200), js, as_float(x, "x")))
         self.count = as_int(st["count"], "count")
         self._link()
+        for i, (cell, joint, _x) in enumerate(self._recent):
+            # an update still in the window is in the sums it will be taken out of
+            if cell not in self._cells or any(
+                cell * size + joint[j] not in groups for j, size, groups, _, _ in self._parts
+            ):
+                raise ValueError(
+                    f"recent[{i}]: cell {cell} with joint state {joint} is not in cells and groups"
+                )
 
     def add(self, cell: int, joint: Sequence[int], value: float) -> None:
         """Record ``value`` for an update in ``cell`` made from joint state ``joint``.
