@@ -269,3 +269,12 @@ def test_saved_state_round_trips() -> None:
     other.load_state_dict(det.state_dict())
     assert other.state_dict() == det.state_dict()
     assert other.n_ignored == 1 and other.flagged == det.flagged
+
+
+def test_reference_state_round_trips_into_a_fresh_reference() -> None:
+    # (0, 1): rewards 1 and 3 (n 2, sum 4, squares 10); (2, 0): reward -1
+    ref = RewardReference.from_samples([(0, 1, 1.0), (0, 1, 3.0), (2, 0, -1.0)])
+    back = RewardReference()
+    back.load_state_dict(ref.state_dict())
+    assert back.get(0, 1) == ref.get(0, 1) and back.get(2, 0) == ref.get(2, 0)
+    assert back.state_dict() == {"pairs": [[0, 1, 2.0, 4.0, 10.0], [2, 0, 1.0, -1.0, 1.0]]}

@@ -13,8 +13,10 @@ Sources, all overridable by a flag:
   survivors and the mutants no test reaches; the changed line of each is read from its
   ``mutants/`` (the mutated function against its ``__mutmut_orig``).
 * ``--after``: output files of :mod:`tests.mutation.check`, later files overriding earlier ones.
-  A survivor they report ``killed`` counts as *killed by the new tests*; their ``# tests:`` lines
-  name those tests in the counts' preamble.
+  A survivor they report ``killed`` counts as killed *after*; their ``# tests:`` lines name
+  those tests in the counts' preamble.
+* ``--before``: an earlier run's work copy (or a snapshot of its ``mutants/*.meta``), whose
+  counts fill the *before* columns; without it, *before* is this run without the re-checks.
 * ``--md`` (default ``tests/MUTANTS.md``): the file itself. Its header (up to ``## Counts``), its
   closing ``## Status of this measurement`` section and the category and reason of every mutant
   it lists are kept, so reasons written by hand survive a regeneration.
@@ -156,21 +158,25 @@ def read_reasons(paths: list[Path]) -> dict[str, tuple[str, str]]:
     return out
 
 
-def render(workdir: Path, after: list[Path], md: Path, reasons: list[Path]) -> str:
+def render(
+    workdir: Path, after: list[Path], md: Path, reasons: list[Path], before: Path | None = None
+) -> str:
     codes = results(workdir)
-    before = counts(codes)
+    verdicts, tests = read_after(after)
+    for name, word in verdicts.items():  # a survivor the re-check killed counts as killed
+        if word == "killed" and codes.get(name) == 0:
+            codes[name] = 1
+    now = counts(codes)
+    # before: another run's results (a snapshot of its ``mutants/``), else this run before the
+    # re-checks
+    was = counts(results(before)) if before is not None else counts(results(workdir))
     header, footer, listed = parse_md(md.read_text(encoding="utf-8"))
     listed.update(read_reasons(reasons))
-    verdicts, tests = read_after(after)
     surv = {n: c for n, c in codes.items() if c == 0}
     notests = {n: c for n, c in codes.items() if c in NO_TESTS}
     diffs = changed_lines(workdir, {**surv, **notests})
     groups: dict[str, list[tuple[str, str, str]]] = {}
-    killed_after: Counter[str] = Counter()
     for name in sorted(surv):
-        if verdicts.get(name) == "killed":
-            killed_after[module_of(name)] += 1
-            continue
         if name in listed and listed[name][0] != "open":
             cat, reason = listed[name]
         else:
@@ -180,52 +186,62 @@ def render(workdir: Path, after: list[Path], md: Path, reasons: list[Path]) -> s
     for cat, items in groups.items():
         for name, _, _ in items:
             by_module.setdefault(module_of(name), Counter())[cat] += 1
-    new_tests = ", ".join(f"`{t}`" for t in tests) or "none"
+    new_tests = ", ".join(f"`{t}`" for t in tests)
     out = [header, "", "## Counts", ""]
     out.append(
         f"Measured on {date.today().isoformat()} (mutmut 3, 2 workers, the configuration of "
-        "`pyproject.toml`), over the mutants that ran. *Before*: the suite as mutmut ran it; "
-        f"*after*: with the new tests ({new_tests}), each survivor re-run with "
-        "`python -m tests.mutation.check`. *Not run*: mutants the measurement did not reach in "
-        "its time (see the note at the end). Killed includes timeouts.\n"
+        "`pyproject.toml`). *Before*: "
+        + (
+            f"the run in `{before.name}` (see the status section at the end)"
+            if before is not None
+            else "the suite as mutmut ran it"
+        )
+        + "; *after*: this run"
+        + (
+            f", each survivor re-run with `python -m tests.mutation.check` ({new_tests})"
+            if tests
+            else ""
+        )
+        + ". *Not run*: mutants the measurement did not reach. *No tests*: no test of the "
+        "selection calls the function; counted as not killed. Killed includes timeouts.\n"
     )
     out.append(
-        "| module | generated | not run | no tests | killed before | survived before | killed by "
-        "the new tests | survived after | of which message / equivalent / performance / "
+        "| module | generated | killed before | survived before | not run before | killed after "
+        "| survived after | no tests | not run | of which message / equivalent / performance / "
         "tolerance | open |"
     )
-    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     tot: Counter[str] = Counter()
-    for mod in sorted(before):
-        b = before[mod]
+    for mod in sorted(now.keys() | was.keys()):
+        b, a = was.get(mod, Counter()), now.get(mod, Counter())
         cc = by_module.get(mod, Counter())
         row = {
-            "gen": b["generated"], "nr": b["not run"], "nt": b["no tests"],
-            "k": b["killed"] + b["timeout"], "s": b["survived"], "ka": killed_after[mod],
+            "gen": a["generated"], "kb": b["killed"] + b["timeout"], "sb": b["survived"],
+            "nrb": b["not run"], "k": a["killed"] + a["timeout"], "s": a["survived"],
+            "nt": a["no tests"], "nr": a["not run"],
         }  # fmt: skip
-        row["sa"] = row["s"] - row["ka"]
         row["ex"] = sum(cc[c] for c in EXPLAINED)
         row["eq"] = cc["equivalent"] + cc["performance"] + cc["unreachable"]
         row["op"] = cc["open"]
         tot.update(row)
         split = " / ".join(str(cc[c]) for c in EXPLAINED)
         out.append(
-            f"| `{mod}` | {row['gen']} | {row['nr']} | {row['nt']} | {row['k']} | {row['s']} | "
-            f"{row['ka']} | {row['sa']} | {split} | {row['op']} |"
+            f"| `{mod}` | {row['gen']} | {row['kb']} | {row['sb']} | {row['nrb']} | {row['k']} | "
+            f"{row['s']} | {row['nt']} | {row['nr']} | {split} | {row['op']} |"
         )
     out.append(
-        f"| **total** | {tot['gen']} | {tot['nr']} | {tot['nt']} | {tot['k']} | {tot['s']} | "
-        f"{tot['ka']} | {tot['sa']} | {tot['ex']} | {tot['op']} |"
+        f"| **total** | {tot['gen']} | {tot['kb']} | {tot['sb']} | {tot['nrb']} | {tot['k']} | "
+        f"{tot['s']} | {tot['nt']} | {tot['nr']} | {tot['ex']} | {tot['op']} |"
     )
-    ran = tot["k"] + tot["s"]
-    killed = tot["k"] + tot["ka"]
+    ran = tot["k"] + tot["s"] + tot["nt"]
     out.append("")
     out.append(
-        f"Of the {ran} mutants that ran (killed or survived; {tot['nr']} were never run, "
-        f"{tot['nt']} reach no test), {killed} are killed and {tot['sa']} survive: "
-        f"{tot['ex']} explained (message, equivalent, performance, tolerance) and {tot['op']} "
-        f"open. Over the {ran - tot['eq']} that are not equivalent (equivalent, performance "
-        f"only), the kill rate is {100.0 * killed / max(1, ran - tot['eq']):.1f} %."
+        f"Of the {ran} mutants that ran or reach no test ({tot['nr']} were never run), "
+        f"{tot['k']} are killed, {tot['s']} survive and {tot['nt']} reach no test of the "
+        f"selection. Of the survivors, {tot['ex']} are explained (message, equivalent, "
+        f"performance, tolerance) and {tot['op']} open. Over the {ran - tot['eq']} that are not "
+        f"equivalent (equivalent, performance only, unreachable), the kill rate is "
+        f"{100.0 * tot['k'] / max(1, ran - tot['eq']):.1f} %."
     )
     out.append("")
     for cat in CATEGORIES:
@@ -257,9 +273,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--after", type=Path, nargs="*", default=[], help="check outputs")
     parser.add_argument("--md", type=Path, default=ROOT / "tests" / "MUTANTS.md")
     parser.add_argument("--reasons", type=Path, nargs="*", default=[], help="TSV of reasons")
+    parser.add_argument("--before", type=Path, help="an earlier run's work copy (or snapshot)")
     parser.add_argument("--dry-run", action="store_true", help="print instead of writing")
     args = parser.parse_args(argv)
-    text = render(args.workdir, args.after, args.md, args.reasons)
+    text = render(args.workdir, args.after, args.md, args.reasons, args.before)
     if args.dry_run:
         sys.stdout.write(text)
     else:

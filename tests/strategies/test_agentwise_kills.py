@@ -193,3 +193,13 @@ def test_load_refuses_a_score_pair_of_the_wrong_length(pair: list[Any]) -> None:
     st = g.state_dict()
     with pytest.raises(ValueError, match="decision 0 scores"):
         g.load_state_dict({**st, "decisions": [_decision(0, [pair])]})
+
+
+def test_scores_are_taken_over_the_given_own_states() -> None:
+    # two own states, every update in state 0: over state 1 there is nothing to score, over
+    # every state there is (the clock's evidence)
+    # (the clock's 100 updates; F values of empty analyses are nan, so counts are compared)
+    f = clock(sizes=(2, 2, 2))
+    assert [(r.overall.n, r.evidence) for r in f.scores([1]).values()] == [(0, False)] * 2
+    assert [(r.overall.n, r.evidence) for r in f.scores().values()] == [(100, True)] * 2
+    assert f.scores()[1].score == f.relevance.scores(None)[1].score > 0
