@@ -81,3 +81,11 @@ def test_counts_sort_exit_codes_into_columns() -> None:
         "timeout": 1,
     }
     assert dict(table["a.c"]) == {"generated": 1, "killed": 1}
+
+
+def test_recheck_forgets_survivors_and_no_test_verdicts_only(tmp_path: Path) -> None:
+    codes = {"a.b.x_f__mutmut_1": 1, "a.b.x_f__mutmut_2": 0, "a.b.x_f__mutmut_3": 33,
+             "a.b.x_f__mutmut_4": 36, "a.b.x_f__mutmut_5": None}  # fmt: skip
+    wd = workdir_with(tmp_path, codes)
+    assert run.forget_survivors(wd) == 2
+    assert run.results(wd) == {**codes, "a.b.x_f__mutmut_2": None, "a.b.x_f__mutmut_3": None}

@@ -6,15 +6,19 @@ Usage (from the repository root, with the ``mutation`` extra installed)::
     python -m tests.mutation.run "asf.qtable*"        # mutant-name globs, as mutmut takes them
     python -m tests.mutation.run --counts             # counts of the last run, no new run
     python -m tests.mutation.run --counts --survivors # ... and the survivors, one per line
+    python -m tests.mutation.run --recheck            # survivors run again (after new tests)
 
 The tree (without ``.git``, ``docs`` and caches) is copied to ``--workdir`` (default
 ``$TMPDIR/asf-mutation``), so ``mutmut``'s ``mutants/`` never lands in the checkout, and
 ``mutmut run --max-children WORKERS`` runs there with the configuration of ``pyproject.toml``
 (``[tool.mutmut]``: the modules, the tests that go with them, a fixed hypothesis seed and the
 lighter ``mutation`` profile of :mod:`tests.mutation.profile`). mutmut keeps its results in the
-copy; a second run re-checks only what changed. Then the counts of every module are printed:
-mutants generated, killed (a test failed, or timed out), survived, and those no test reaches.
-``tests/MUTANTS.md`` explains every survivor that is left.
+copy; a second run re-checks only what changed (mutmut re-runs the mutants of changed
+functions, and the survivors of functions that new or edited test files cover). ``--recheck``
+also forgets every survivor's and every "no tests" verdict first, so that all of them run again
+against the suite as it is -- the measurement *after* new kill tests. Then the counts of every
+module are printed: mutants generated, killed (a test failed, or timed out), survived, and those
+no test reaches. ``tests/MUTANTS.md`` explains every survivor that is left.
 """
 
 from __future__ import annotations
@@ -73,6 +77,25 @@ def print_counts(table: dict[str, Counter[str]]) -> None:
     print(f"{'total':<{width}}  " + "  ".join(f"{total[c]:>9}" for c in COLUMNS))
 
 
+def forget_survivors(workdir: Path) -> int:
+    """Set every survived or "no tests" verdict in ``workdir`` to not run; how many."""
+    n = 0
+    for meta in sorted((workdir / "mutants").rglob("*.py.meta")):
+        data = json.loads(meta.read_text("utf-8"))
+        codes = data["exit_code_by_key"]
+        again = [
+            k
+            for k, c in codes.items()
+            if c is not None and STATUS.get(c) in ("survived", "no tests")
+        ]
+        for k in again:
+            codes[k] = None
+        if again:
+            meta.write_text(json.dumps(data, indent=4), "utf-8")
+            n += len(again)
+    return n
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help="mutant-name globs (default: all)")
@@ -80,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="mutmut --max-children")
     parser.add_argument("--counts", action="store_true", help="only print the last run's counts")
     parser.add_argument("--survivors", action="store_true", help="also list the survivors")
+    parser.add_argument(
+        "--recheck", action="store_true", help="run every survivor (and no-tests mutant) again"
+    )
     args = parser.parse_args(argv)
     workdir: Path = args.workdir.resolve()
     if not args.counts:
@@ -98,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
                 shutil.copytree(item, target, ignore=IGNORE)
             else:
                 shutil.copy2(item, target)
+        if args.recheck:
+            print(f"running {forget_survivors(workdir)} survivors again", flush=True)
         mutmut = shutil.which("mutmut") or "mutmut"
         cmd = [mutmut, "run", "--max-children", str(args.workers), *args.names]
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
