@@ -13,7 +13,8 @@ test files inside ``WORKDIR/mutants`` with ``MUTANT_UNDER_TEST`` set to the muta
 trampoline mutmut uses to switch one mutant on -- with mutmut's fixed hypothesis seed and the
 ``mutation`` profile (:mod:`tests.mutation.profile`). A failing (or timed-out) run kills the
 mutant; a run in which pytest never ran the tests (exit 4, a usage error, or 5, no test
-collected) is ``error``, never a kill, and makes the command exit 1. One line per mutant is
+collected) is ``error``, never a kill, and makes the command exit 1; so do tests that fail with
+no mutant switched on (checked first). One line per mutant is
 printed: ``killed NAME RC``, ``error NAME RC`` or ``survived NAME``; the first line
 of ``--out`` records the test files (``# tests: ...``) for :mod:`tests.mutation.report`.
 
@@ -53,7 +54,7 @@ def sync_tests(workdir: Path, root: Path = ROOT) -> None:
 
 def run_one(workdir: Path, name: str, tests: list[str], timeout: float) -> tuple[str, int | None]:
     """pytest with mutant ``name`` switched on; its exit code (``None`` on a timeout)."""
-    env = dict(os.environ, MUTANT_UNDER_TEST=name)
+    env = dict(os.environ, MUTANT_UNDER_TEST=name)  # "": no mutant, the original code
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
     cmd += ["-p", "tests.mutation.profile", "--hypothesis-seed=0", *tests]
     try:
@@ -106,6 +107,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"no mutant in {args.workdir} matches: {', '.join(unmatched)}")
     if not args.no_sync:
         sync_tests(args.workdir)
+    # the tests must pass with no mutant switched on, or every mutant would look killed (the
+    # work copy's sources can be older than the checkout's tests)
+    base = run_one(args.workdir, "", tests, args.timeout)[1]
+    if base != 0:
+        print(
+            f"the tests fail (exit {base}) with no mutant switched on in {args.workdir}: its "
+            "sources are not those the tests were written for; refresh it with "
+            "python -m tests.mutation.run",
+            file=sys.stderr,
+        )
+        return 1
     out = open(args.out, "w", encoding="utf-8") if args.out else None
     if out:
         out.write("# tests: " + " ".join(tests) + "\n")
