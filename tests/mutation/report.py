@@ -53,6 +53,10 @@ TITLES = {
 }
 EXPLAINED = ("message", "equivalent", "performance", "tolerance")
 SECTION = {v: k for k, v in TITLES.items()}
+#: The changed line each entry of the parsed MUTANTS.md was explained for (``parse_md``): a
+#: reason is kept only while its mutant still makes that change (an edit of the function
+#: renumbers its mutants).
+STORED_DIFF: dict[str, str] = {}
 VALIDATORS = (
     r"(fields|as_list|as_ints|as_int|as_float|as_floats|_int|as_bool|positive_int|resolve_class"
     r"|in_open|in_closed|in_half_open|in_open_closed|one_of|_check_components|_pairs)"
@@ -123,6 +127,7 @@ def parse_md(text: str) -> tuple[str, str, dict[str, tuple[str, str]]]:
         footer = status + text.split("\n" + status, 1)[1]
     listed: dict[str, tuple[str, str]] = {}
     category = None
+    name = None
     for line in text.splitlines():
         m = re.match(r"^## (.*?) \(\d+\)$", line)
         if line.startswith("## "):
@@ -130,7 +135,11 @@ def parse_md(text: str) -> tuple[str, str, dict[str, tuple[str, str]]]:
             continue
         m = re.match(r"^\* `([^`]+)`(?: -- (.*))?$", line)
         if category and m:
-            listed[m.group(1)] = (category, m.group(2) or "")
+            name = m.group(1)
+            listed[name] = (category, m.group(2) or "")
+        elif category and name and (d := re.match(r"^  `(.*)`$", line)):
+            STORED_DIFF[name] = d.group(1)
+            name = None
     return header, footer.rstrip("\n"), listed
 
 
@@ -171,12 +180,16 @@ def render(
     # re-checks
     was = counts(results(before)) if before is not None else counts(results(workdir))
     header, footer, listed = parse_md(md.read_text(encoding="utf-8"))
-    listed.update(read_reasons(reasons))
+    from_tsv = read_reasons(reasons)
+    listed.update(from_tsv)
     surv = {n: c for n, c in codes.items() if c == 0}
     notests = {n: c for n, c in codes.items() if c in NO_TESTS}
     diffs = changed_lines(workdir, {**surv, **notests})
     groups: dict[str, list[tuple[str, str, str]]] = {}
     for name in sorted(surv):
+        shown = diffs[name].replace("`", chr(39))[:220]
+        if name in STORED_DIFF and STORED_DIFF[name] != shown and name not in from_tsv:
+            listed.pop(name, None)  # explained for another change: open again
         if name in listed and listed[name][0] != "open":
             cat, reason = listed[name]
         else:
