@@ -97,6 +97,12 @@ def test_visit_keys_outside_the_table_are_refused(parents: list[int], key: int) 
         merged(rows, parents, max(parents) + 1, {key: [5], 1: [1]})
 
 
+def test_the_refusal_names_only_the_keys_outside() -> None:
+    # keys 0 and 2 are the table's first and last: only -1 and 3 are named, in order
+    with pytest.raises(ValueError, match=r"0 to 2; got -1, 3$"):
+        merged([[1.0], [2.0], [3.0]], [0, 1, 1], 2, {0: [1], 3: [1], 2: [1], -1: [1]})
+
+
 def test_visit_keys_at_the_table_edges_are_accepted() -> None:
     # 0 and n_keys - 1 are keys: key 2 (visited) and key 1 (not) merge into key 1's group
     rows = [[1.0], [2.0], [3.0]]

@@ -191,6 +191,17 @@ def test_reference_is_renumbered_when_only_the_solo_world_skips_a_cell() -> None
     assert {s for s, _a in ref.pairs()} <= {0, 1, 3, 4}
 
 
+def test_reference_is_renumbered_when_every_solo_state_moves() -> None:
+    """No obstacle; agent 0's goal is cell 0, which agent 1's solo world closes: solo state k is
+    cell k + 1, run state k is cell k -- no state keeps its number. Every trial ends with the
+    move east from cell 4 (run state 4, solo state 3) into agent 1's goal at cell 5."""
+    env = GridWorld("a0.\n1.b", free_states=True)
+    assert solo_world(env, 1).cell_of(0) == 1
+    ref = record_solo_reference(env, 1, 5)
+    assert ref.get(4, EAST) == (5, 10.0, 0.0)
+    assert all(s != 0 for s, _a in ref.pairs())  # cell 0 is closed to agent 1 alone
+
+
 # -- solo_world -----------------------------------------------------------------------------------
 
 
