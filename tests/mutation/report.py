@@ -51,7 +51,7 @@ TITLES = {
     "unreachable": "Unreachable",
     "open": "Open (not killed, not shown equivalent)",
 }
-EXPLAINED = ("message", "equivalent", "performance", "tolerance")
+EXPLAINED = ("message", "equivalent", "performance", "tolerance", "unreachable")
 SECTION = {v: k for k, v in TITLES.items()}
 #: The changed line each entry of the parsed MUTANTS.md was explained for (``parse_md``): a
 #: reason is kept only while its mutant still makes that change (an edit of the function
@@ -167,6 +167,13 @@ def read_reasons(paths: list[Path]) -> dict[str, tuple[str, str]]:
     return out
 
 
+def rate(row: Counter[str] | dict[str, int]) -> str:
+    """Killed over the mutants that are neither equivalent, performance-only, unreachable nor
+    message-only (tolerances and mutants no test reaches count as not killed)."""
+    rest = row["k"] + row["s"] + row["nt"] - row["eq"] - row["msg"]
+    return f"{100.0 * row['k'] / rest:.1f} %" if rest else "-"
+
+
 def render(
     workdir: Path, after: list[Path], md: Path, reasons: list[Path], before: Path | None = None
 ) -> str:
@@ -221,9 +228,9 @@ def render(
     out.append(
         "| module | generated | killed before | survived before | not run before | killed after "
         "| survived after | no tests | not run | of which message / equivalent / performance / "
-        "tolerance | open |"
+        "tolerance / unreachable | open | killed of the rest |"
     )
-    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     tot: Counter[str] = Counter()
     for mod in sorted(now.keys() | was.keys()):
         b, a = was.get(mod, Counter()), now.get(mod, Counter())
@@ -235,16 +242,18 @@ def render(
         }  # fmt: skip
         row["ex"] = sum(cc[c] for c in EXPLAINED)
         row["eq"] = cc["equivalent"] + cc["performance"] + cc["unreachable"]
+        row["msg"] = cc["message"]
         row["op"] = cc["open"]
         tot.update(row)
         split = " / ".join(str(cc[c]) for c in EXPLAINED)
         out.append(
             f"| `{mod}` | {row['gen']} | {row['kb']} | {row['sb']} | {row['nrb']} | {row['k']} | "
-            f"{row['s']} | {row['nt']} | {row['nr']} | {split} | {row['op']} |"
+            f"{row['s']} | {row['nt']} | {row['nr']} | {split} | {row['op']} | "
+            f"{rate(row)} |"
         )
     out.append(
         f"| **total** | {tot['gen']} | {tot['kb']} | {tot['sb']} | {tot['nrb']} | {tot['k']} | "
-        f"{tot['s']} | {tot['nt']} | {tot['nr']} | {tot['ex']} | {tot['op']} |"
+        f"{tot['s']} | {tot['nt']} | {tot['nr']} | {tot['ex']} | {tot['op']} | {rate(tot)} |"
     )
     ran = tot["k"] + tot["s"] + tot["nt"]
     out.append("")
@@ -252,9 +261,11 @@ def render(
         f"Of the {ran} mutants that ran or reach no test ({tot['nr']} were never run), "
         f"{tot['k']} are killed, {tot['s']} survive and {tot['nt']} reach no test of the "
         f"selection. Of the survivors, {tot['ex']} are explained (message, equivalent, "
-        f"performance, tolerance) and {tot['op']} open. Over the {ran - tot['eq']} that are not "
-        f"equivalent (equivalent, performance only, unreachable), the kill rate is "
-        f"{100.0 * tot['k'] / max(1, ran - tot['eq']):.1f} %."
+        f"performance, tolerance, unreachable) and {tot['op']} open. Over the "
+        f"{ran - tot['eq']} that are not equivalent (equivalent, performance only, unreachable) "
+        f"the kill rate is {100.0 * tot['k'] / max(1, ran - tot['eq']):.1f} %; counting a "
+        f"change of message text only as equivalent too, as issue 14 does (the last column), "
+        f"{rate(tot)} of the {ran - tot['eq'] - tot['msg']} left."
     )
     out.append("")
     for cat in CATEGORIES:
