@@ -252,12 +252,14 @@ def _is_index(x: object) -> bool:
 def verdict_states(states: Iterable[object], n_own: int) -> frozenset[int]:
     """The own local states a verdict names (``Verdict.states``), checked: each an integer in
     ``range(n_own)``; a bool or a float is refused, not read as a state."""
+    out = set()
     for s in states:
         if not _is_index(s) or not 0 <= s < n_own:  # type: ignore[operator]
             raise ValueError(
                 f"verdict states must be own local states in range({n_own}), got {s!r}"
             )
-    return frozenset(int(s) for s in states)  # type: ignore[call-overload]
+        out.add(int(s))  # type: ignore[call-overload]
+    return frozenset(out)
 
 
 def grid_neighbours(

@@ -4,7 +4,7 @@ Usage (from the repository root, after ``python -m tests.mutation.run`` has left
 
     python -m tests.mutation.check                          # every survivor, the default tests
     python -m tests.mutation.check "asf.detectors.cq.*"     # survivors matching mutant-name globs
-    python -m tests.mutation.check --tests tests/detectors/test_cq_kills.py NAME ...
+    python -m tests.mutation.check NAME ... --tests tests/detectors/test_cq_kills.py
     python -m tests.mutation.check --out after.txt          # also write the verdicts to a file
 
 The checkout's ``tests/`` directory is first copied over the work copy's (``WORKDIR/tests`` and

@@ -53,10 +53,6 @@ TITLES = {
 }
 EXPLAINED = ("message", "equivalent", "performance", "tolerance", "unreachable")
 SECTION = {v: k for k, v in TITLES.items()}
-#: The changed line each entry of the parsed MUTANTS.md was explained for (``parse_md``): a
-#: reason is kept only while its mutant still makes that change (an edit of the function
-#: renumbers its mutants).
-STORED_DIFF: dict[str, str] = {}
 VALIDATORS = (
     r"(fields|as_list|as_ints|as_int|as_float|as_floats|_int|as_bool|positive_int|resolve_class"
     r"|in_open|in_closed|in_half_open|in_open_closed|one_of|_check_components|_pairs)"
@@ -118,14 +114,20 @@ def auto_category(diff: str) -> tuple[str, str] | None:
     return None
 
 
-def parse_md(text: str) -> tuple[str, str, dict[str, tuple[str, str]]]:
-    """The header, the closing section and ``name -> (category, reason)`` of a MUTANTS.md."""
+def shown(diff: str) -> str:
+    """A changed line as MUTANTS.md shows it (inside backticks, cut at 220 characters)."""
+    return diff.replace("`", "'")[:220]
+
+
+def parse_md(text: str) -> tuple[str, str, dict[str, tuple[str, str, str | None]]]:
+    """The header, the closing section and ``name -> (category, reason, changed line)`` of a
+    MUTANTS.md: the line (as :func:`shown`) its reason was written for."""
     header = text.split("\n## Counts", 1)[0].rstrip("\n")
     status = "## Status of this measurement"
     footer = ""
     if "\n" + status in text:
         footer = status + text.split("\n" + status, 1)[1]
-    listed: dict[str, tuple[str, str]] = {}
+    listed: dict[str, tuple[str, str, str | None]] = {}
     category = None
     name = None
     for line in text.splitlines():
@@ -136,9 +138,9 @@ def parse_md(text: str) -> tuple[str, str, dict[str, tuple[str, str]]]:
         m = re.match(r"^\* `([^`]+)`(?: -- (.*))?$", line)
         if category and m:
             name = m.group(1)
-            listed[name] = (category, m.group(2) or "")
+            listed[name] = (category, m.group(2) or "", None)
         elif category and name and (d := re.match(r"^  `(.*)`$", line)):
-            STORED_DIFF[name] = d.group(1)
+            listed[name] = (*listed[name][:2], d.group(1))
             name = None
     return header, footer.rstrip("\n"), listed
 
@@ -187,20 +189,20 @@ def render(
     # re-checks
     was = counts(results(before)) if before is not None else counts(results(workdir))
     header, footer, listed = parse_md(md.read_text(encoding="utf-8"))
-    from_tsv = read_reasons(reasons)
-    listed.update(from_tsv)
+    # a reason from a TSV file holds for the mutant as it is (no changed line to compare)
+    listed.update({n: (cat, why, None) for n, (cat, why) in read_reasons(reasons).items()})
     surv = {n: c for n, c in codes.items() if c == 0}
     notests = {n: c for n, c in codes.items() if c in NO_TESTS}
     diffs = changed_lines(workdir, {**surv, **notests})
     groups: dict[str, list[tuple[str, str, str]]] = {}
     for name in sorted(surv):
-        shown = diffs[name].replace("`", chr(39))[:220]
-        if name in STORED_DIFF and STORED_DIFF[name] != shown and name not in from_tsv:
-            listed.pop(name, None)  # explained for another change: open again
-        if name in listed and listed[name][0] != "open":
-            cat, reason = listed[name]
+        entry = listed.get(name)
+        if entry and entry[2] is not None and entry[2] != shown(diffs[name]):
+            entry = None  # explained for another change (an edit renumbers a function's mutants)
+        if entry and entry[0] != "open":
+            cat, reason = entry[:2]
         else:
-            cat, reason = auto_category(diffs[name]) or ("open", listed.get(name, ("", ""))[1])
+            cat, reason = auto_category(diffs[name]) or ("open", entry[1] if entry else "")
         groups.setdefault(cat, []).append((name, diffs[name], reason))
     by_module: dict[str, Counter[str]] = {}
     for cat, items in groups.items():
@@ -275,7 +277,7 @@ def render(
         out.append(f"## {TITLES[cat]} ({len(items)})\n")
         for name, diff, reason in items:
             out.append(f"* `{name}`" + (f" -- {reason}" if reason else ""))
-            out.append(f"  `{diff.replace('`', chr(39))[:220]}`")
+            out.append(f"  `{shown(diff)}`")
         out.append("")
     if notests:
         out.append(f"## Not reached by the selected tests ({len(notests)})\n")

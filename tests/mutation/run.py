@@ -3,7 +3,7 @@
 Usage (from the repository root, with the ``mutation`` extra installed)::
 
     python -m tests.mutation.run                      # every module of [tool.mutmut]
-    python -m tests.mutation.run "asf.qtable*"        # mutant-name globs, as mutmut takes them
+    python -m tests.mutation.run "asf.qtable*"        # mutant-name globs (run again, even if done)
     python -m tests.mutation.run --counts             # counts of the last run, no new run
     python -m tests.mutation.run --counts --survivors # ... and the survivors, one per line
     python -m tests.mutation.run --recheck            # survivors run again (after new tests)
@@ -83,11 +83,7 @@ def forget_survivors(workdir: Path) -> int:
     for meta in sorted((workdir / "mutants").rglob("*.py.meta")):
         data = json.loads(meta.read_text("utf-8"))
         codes = data["exit_code_by_key"]
-        again = [
-            k
-            for k, c in codes.items()
-            if c is not None and STATUS.get(c) in ("survived", "no tests")
-        ]
+        again = [k for k, c in codes.items() if STATUS.get(c) in ("survived", "no tests")]
         for k in again:
             codes[k] = None
         if again:
