@@ -1524,6 +1524,11 @@ def _main(argv: Sequence[str] | None) -> int:
             print(
                 f"{prog}: interrupted before any run finished; no output written", file=sys.stderr
             )
+        elif args.command == "sweep":  # stopped while it started up, before its runs began
+            print(
+                f"{prog}: interrupted before its runs began; run the same command again to resume",
+                file=sys.stderr,
+            )
         else:  # a command that runs nothing (report, export, methods)
             print(f"{prog}: interrupted; nothing written", file=sys.stderr)
         return EXIT_TERMINATED if isinstance(exc, _Terminated) else EXIT_INTERRUPTED

@@ -879,6 +879,24 @@ def test_an_interrupt_before_any_run_finished_writes_nothing(
     assert not out.exists()
 
 
+def test_an_interrupt_while_a_sweep_starts_up_says_it_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Ctrl-C while the sweep file is read, before the runs began: the same command resumes
+    import asf.experiments.sweep as sweep_module
+
+    def interrupt(*_a: object, **_k: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep_module, "load_sweep", interrupt)
+    path = tmp_path / "grid.toml"
+    path.write_text("# read by the patched loader only\n")
+    assert _main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 130
+    assert _one_line_error(capsys) == (
+        "asf sweep: interrupted before its runs began; run the same command again to resume"
+    )
+
+
 def test_an_interrupt_writes_the_finished_runs_as_partial(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
